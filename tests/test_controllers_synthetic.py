@@ -1,0 +1,36 @@
+"""Helpers (no tests): a tiny synthetic plant for controller tests, a known linear map plus a first-order lag.
+
+``x_{t+1} = x_t + lag (M a_t - x_t)``, observation ``x_{t+1}`` (mm). ``M`` in mm per unit actuation.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+M_MM = np.array([[24.0, 6.0], [-4.0, 27.0]])  # mm per unit actuation; well conditioned, ~ half-side scale
+
+
+def plant_step(x, a, M=M_MM, lag=0.6):
+    return x + lag * (jnp.asarray(M, x.dtype) @ a - x)
+
+
+def closed_loop(controller, params, targets, x0=None, M=M_MM, lag=0.6):
+    """Run ``controller`` on the synthetic plant over ``targets`` (T, 2); returns (positions (T, 2), actions)."""
+    x0 = jnp.zeros(targets.shape[1], targets.dtype) if x0 is None else x0
+    state = controller.init(params, x0)
+
+    def body(carry, target):
+        state, x = carry
+        state, a = controller.step(params, state, x, target)
+        x = plant_step(x, a, M, lag)
+        return (state, x), (x, a)
+
+    _, (xs, actions) = jax.lax.scan(body, (state, x0), targets)
+    return xs, actions
+
+
+def circle_targets(n=60, radius_mm=12.0, dtype=jnp.float32):
+    s = jnp.linspace(0.0, 2 * jnp.pi, n, dtype=dtype)
+    return jnp.stack([radius_mm * jnp.cos(s), radius_mm * jnp.sin(s)], axis=1)

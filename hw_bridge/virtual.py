@@ -647,7 +647,7 @@ class SimulatedValveBoard:
     def poll(self, now: float | None = None) -> bool:
         """Run the watchdog at ``now`` (default: the clock); return True if it vented."""
         now = self.clock.now() if now is None else now
-        if now - self.last_valid_s <= 3 * self.period_ms / 1000.0:
+        if now - self.last_valid_s <= 3 * self.period_ms / 1000.0 + 1e-9:  # as the firmware's "<=" in ms
             return False
         vent_time = self.last_valid_s + 3 * self.period_ms / 1000.0
         self.last_valid_s = now

@@ -1,0 +1,85 @@
+"""The valve-board firmware's safety logic (plain C), compiled with the system C compiler and run.
+
+Also replays the same byte stream through the C code and the Python simulated board and checks
+that they answer byte for byte the same, so the virtual rig behaves as the firmware does.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hw_bridge import VirtualClock
+from hw_bridge.valve import CMD_CONFIG, CMD_SET, CMD_VENT, encode_command
+from hw_bridge.virtual import SimulatedValveBoard
+
+FIRMWARE = Path(__file__).resolve().parents[1] / "hw_bridge" / "firmware"
+CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on PATH")
+
+
+@pytest.fixture(scope="module")
+def firmware_test_binary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("firmware") / "test_valve_safety"
+    cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1",
+           str(FIRMWARE / "valve_safety.c"), str(FIRMWARE / "test_valve_safety.c"), "-o", str(out)]
+    build = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert build.returncode == 0, build.stderr
+    return out
+
+
+def test_firmware_unit_tests_pass(firmware_test_binary):
+    run = subprocess.run([str(firmware_test_binary)], capture_output=True, text=True, timeout=30)
+    assert run.returncode == 0, run.stdout
+    assert run.stdout.strip() == "OK all checks passed"
+
+
+def _stream(seed: int) -> list[tuple[int, bytes]]:
+    """(time ms, bytes) events: valid frames, corrupted frames, garbage, and silent gaps."""
+    rng = np.random.default_rng(seed)
+    events = [(0, encode_command(CMD_CONFIG, 1, (200, 0, 0, 0)))]
+    t = 0
+    for seq in range(2, 60):
+        t += int(rng.choice([50, 200, 650]))  # 650 ms > 3 x 200 ms: the watchdog must act
+        kind = int(rng.choice([CMD_SET, CMD_SET, CMD_SET, CMD_VENT]))
+        frame = bytearray(encode_command(kind, seq % 256, tuple(int(v) for v in rng.integers(0, 700, 4))))
+        r = rng.random()
+        if r < 0.15:
+            frame[int(rng.integers(2, 14))] ^= 0x10
+        elif r < 0.25:
+            frame = bytearray(rng.integers(0, 256, int(rng.integers(1, 6)), dtype=np.uint8)) + frame
+        elif r < 0.3:
+            frame = bytearray()  # silence: a poll only
+        events.append((t, bytes(frame)))
+    return events
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_python_board_matches_firmware_byte_for_byte(firmware_test_binary, seed):
+    events = _stream(seed)
+    lines = "".join(f"{t} {data.hex() if data else '-'}\n" for t, data in events)
+    run = subprocess.run([str(firmware_test_binary), "replay"], input=lines, capture_output=True,
+                         text=True, timeout=30)
+    assert run.returncode == 0, run.stderr
+    c_lines = run.stdout.strip().splitlines()
+    assert len(c_lines) == len(events)
+
+    clock = VirtualClock(0.0)
+    board = SimulatedValveBoard(None, clock)
+    watchdog_vents = 0
+    for (t_ms, data), c_line in zip(events, c_lines):
+        clock.sleep_until(t_ms / 1000.0)
+        replies = board.receive(data, clock.now(), board.baud) if data else []
+        if not data:
+            board.poll()
+        watchdog_vents = board.watchdog_vents
+        py_replies = " ".join(payload.hex() for _, payload, _ in replies) or "-"
+        py_line = f"{py_replies} | " + " ".join(str(v) for v in board.applied_mbar)
+        assert py_line == c_line.strip(), f"t={t_ms} ms, input {data.hex()}"
+    assert watchdog_vents >= 1  # the stream exercised the watchdog

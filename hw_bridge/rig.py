@@ -47,6 +47,7 @@ __all__ = [
     "run_rig",
     "read_log",
     "dataset_from_log",
+    "DatasetRecorder",
     "tracking_error",
 ]
 
@@ -310,6 +311,65 @@ def dataset_from_log(records: Sequence[dict]) -> list[tuple[np.ndarray, np.ndarr
         actions.append(applied)
     flush()
     return segments
+
+
+class DatasetRecorder:
+    """Write a data-collection run as dataset files while it runs (pass it as ``on_tick``).
+
+    Contiguous measured ticks form one segment, written through :class:`jaxsoft._dataset.DatasetWriter`
+    (atomic rewrite every ``flush_every`` samples, so a run cut off at any point leaves a valid file).
+    A tick without a usable position or without an acknowledged action ends the segment; the next
+    segment goes to the next file: ``dataset_000.npz``, ``dataset_001.npz``, ...
+
+    Args:
+        directory: where the files go.
+        robot: robot name for the metadata.
+        period_s: control period, s.
+        flush_every: samples between rewrites.
+        extra: extra metadata (e.g. max_delta, seed).
+    """
+
+    def __init__(self, directory: str | os.PathLike, *, robot: str, period_s: float, flush_every: int = 20,
+                 extra: dict | None = None):
+        self.directory = os.fspath(directory)
+        self.robot, self.period_s, self.flush_every = robot, period_s, flush_every
+        self.extra = dict(extra or {})
+        self.paths: list[str] = []
+        self._writer = None
+        self._pending: np.ndarray | None = None
+
+    def _end_segment(self) -> None:
+        if self._writer is not None:
+            if len(self._writer):
+                self._writer.close()
+                self.paths.append(os.fspath(self._writer.path))
+            self._writer = None
+        self._pending = None
+
+    def __call__(self, record: dict) -> None:
+        from jaxsoft._dataset import DatasetWriter
+
+        position = record.get("position_mm")
+        if position is None:
+            self._end_segment()
+            return
+        if self._writer is None:
+            path = os.path.join(self.directory, f"dataset_{len(self.paths):03d}.npz")
+            self._writer = DatasetWriter(path, robot=self.robot, period_s=self.period_s, first_position=position,
+                                         source="rig", flush_every=self.flush_every,
+                                         extra=dict(self.extra, first_tick=record.get("tick")))
+        elif self._pending is not None:
+            self._writer.append(self._pending, position)
+        applied = record.get("applied_action") if record.get("ack_ok") else None
+        if applied is None:
+            self._end_segment()
+        else:
+            self._pending = np.asarray(applied, float)
+
+    def close(self) -> list[str]:
+        """Finish the open segment; return the paths of all dataset files written."""
+        self._end_segment()
+        return list(self.paths)
 
 
 def tracking_error(records: Sequence[dict]) -> np.ndarray:

@@ -773,6 +773,16 @@ class VirtualRig:
         self.valve_port = VirtualPort(self.board, self.clock, baudrate=115200, seed=seed + 3, name="valve board")
         self.rom = make_rom(seed)
 
+    def connect(self, *, tracker_timeout_s: float = 0.1, valve_timeout_s: float = 0.05, start: bool = True):
+        """Return (NDIClient, ValveBoardClient) on this rig's ports; ``start`` runs the tracker start-up."""
+        from .ndi import NDIClient
+        from .valve import ValveBoardClient
+
+        tracker = NDIClient(self.tracker_port, timeout_s=tracker_timeout_s, sleep=self.clock.sleep)
+        if start:
+            tracker.start([self.rom])
+        return tracker, ValveBoardClient(self.valve_port, timeout_s=valve_timeout_s)
+
     @property
     def true_calibration(self) -> PlaneCalibration:
         """The exact tracker -> robot-plane calibration of the simulated transform."""

@@ -1,0 +1,283 @@
+"""The rig loop on the virtual rig (a fast stand-in plant): safety, faults, logging, datasets."""
+
+from __future__ import annotations
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import serial
+
+from hw_bridge import CollectPolicy, NDIClient, PlaneCalibration, RigConfig, RunLog, TrackingPolicy, run_rig
+from hw_bridge._calibration import calibration_from_poses, run_calibration
+from hw_bridge._errors import CalibrationError
+from hw_bridge.rig import DatasetRecorder, dataset_from_log, read_log, sanitize_action, tracking_error
+from hw_bridge.valve import action_to_pressures
+from hw_bridge.virtual import TRACKER_FAULTS, VALVE_FAULTS, LinearTestPlant, SimulatedPolaris, VirtualRig, serve_pty
+
+GAIN = np.array([30.0, 25.0])  # mm per unit action of the stand-in plant
+
+
+def make_rig(*, fault_rate=0.0, kinds=TRACKER_FAULTS, unplug=None, seed=0, offset=(0.0, 0.0)):
+    rig = VirtualRig(LinearTestPlant(), (jnp.asarray(GAIN), jnp.asarray(offset)), seed=seed,
+                     fault_rate=fault_rate, fault_kinds=kinds, late_s=0.5, unplug=unplug)
+    tracker, valves = rig.connect(tracker_timeout_s=0.1, valve_timeout_s=0.05)
+    return rig, tracker, valves
+
+
+def circle(n=40, radius=15.0):
+    t = np.linspace(0, 2 * np.pi, n)
+    return np.stack([radius * np.cos(t), radius * np.sin(t)], axis=1)
+
+
+def inverse_controller(obs, target):
+    """The exact inverse of the stand-in plant: the ideal tracking controller."""
+    return np.clip(np.asarray(target) / GAIN, -1, 1)
+
+
+def run(rig, tracker, valves, tmp_path, *, ticks=40, controller=inverse_controller, config=None, **kw):
+    log = RunLog(tmp_path / "log", {"test": True}, fsync=False)
+    policy = TrackingPolicy(controller, circle(ticks))
+    return run_rig(tracker, valves, policy, ticks=ticks, calibration=rig.true_calibration,
+                   config=config or RigConfig(max_delta=2.0), clock=rig.clock, log=log, **kw)
+
+
+def test_nominal_run_tracks_logs_and_vents(tmp_path):
+    rig, tracker, valves = make_rig()
+    result = run(rig, tracker, valves, tmp_path)
+    assert result.status == "completed" and result.ticks == 40 and result.records == 40
+    assert result.vented and result.final_valve_mbar == [0, 0, 0, 0] and rig.board.vented
+    meta, records = read_log(tmp_path / "log")
+    assert meta["status"] == "completed" and meta["records"] == 40 and "versions" in meta
+    assert [r["tick"] for r in records] == list(range(40))
+    frames = [r["frame_number"] for r in records]
+    assert all(b > a for a, b in zip(frames, frames[1:]))  # 60 Hz frame numbers advance
+    assert frames[1] - frames[0] == pytest.approx(60 / 3.3, abs=1)
+    for key in ("t_s", "raw_mm", "position_mm", "target_mm", "proposed_action", "action",
+                "setpoints_mbar", "applied_mbar", "ack_ok", "lateness_s", "faults"):
+        assert key in records[5], key
+    # the ideal controller on a 0.25 mm-noise plant: error at the noise level (1 mbar quantisation)
+    err = tracking_error(records)
+    assert err.mean() < 0.6 and err.max() < 1.5
+    assert rig.polaris.commands[-1] == "TSTOP:"
+    # the robot-plane position is the tracker position mapped back exactly
+    r = records[7]
+    np.testing.assert_allclose(rig.true_calibration.to_robot(r["raw_mm"]), r["position_mm"], atol=1e-9)
+
+
+def test_fault_injection_every_fault_detected_and_handled(tmp_path):
+    kinds = tuple(sorted(set(TRACKER_FAULTS) | set(VALVE_FAULTS)))
+    rig, tracker, valves = make_rig(fault_rate=0.15, kinds=kinds, seed=3)
+    result = run(rig, tracker, valves, tmp_path, ticks=120)
+    injected = dict(rig.faults.counts)
+    assert sum(injected.values()) >= 20
+    _, records = read_log(tmp_path / "log")
+    assert result.status == "completed", result.reason
+    assert len(records) == 120 and result.vented and rig.board.vented
+    tracker_detected = sum(1 for r in records for f in r["faults"] if not f.startswith("valve"))
+    valve_detected = sum(1 for r in records for f in r["faults"] if f == "valve_bad_ack")
+    assert tracker_detected == sum(v for k, v in injected.items() if k.startswith("tracker."))
+    assert valve_detected == sum(v for k, v in injected.items() if k.startswith("valve."))
+    assert result.faults_handled == tracker_detected + valve_detected
+    held = [r for r in records if r.get("held")]
+    assert held and all(r["position_mm"] is None for r in held)
+    for r in records:  # nothing unsafe ever left the host
+        assert all(0 <= v <= 500 for v in r["setpoints_mbar"])
+    assert all(0 <= v <= 500 for _, mbar in rig.board.history for v in mbar)
+
+
+def test_missing_marker_holds_last_action_then_vents_and_stops(tmp_path):
+    rig, tracker, valves = make_rig(kinds=("missing_marker",))
+
+    def lose_marker_after_tick_5(record):
+        if record["tick"] == 5:
+            rig.faults.rate = 1.0
+
+    result = run(rig, tracker, valves, tmp_path, ticks=30, on_tick=lose_marker_after_tick_5,
+                 config=RigConfig(hold_ticks=3, max_delta=2.0))
+    assert result.status == "safety_stop"
+    assert "no usable marker position for 4 ticks" in result.reason and "vented" in result.reason
+    _, records = read_log(tmp_path / "log")
+    assert len(records) == 10 and records[-1]["tick"] == 9 and "stop" in records[-1]
+    for r in records[6:9]:  # held: the tick-5 action re-sent
+        assert r["held"] and r["setpoints_mbar"] == records[5]["setpoints_mbar"]
+    assert result.vented and rig.board.vented and any(records[5]["setpoints_mbar"])
+
+
+def test_missed_acks_vent_and_stop(tmp_path):
+    rig, tracker, valves = make_rig(fault_rate=1.0, kinds=("late",))
+    rig.faults.kinds = ("late",)  # valve ACKs late every time; tracker too
+    result = run(rig, tracker, valves, tmp_path, ticks=10, config=RigConfig(max_missed_acks=2, max_delta=2.0))
+    assert result.status == "safety_stop" and "no valid valve ACK for 2 ticks" in result.reason
+    assert result.vented and rig.board.vented
+
+
+def test_tracker_unplugged_vents(tmp_path):
+    rig, tracker, valves = make_rig(unplug=("tracker", 6))
+    result = run(rig, tracker, valves, tmp_path, ticks=20)
+    assert result.status == "safety_stop" and "serial error" in result.reason
+    assert result.ticks == 7 and result.vented and rig.board.vented
+    _, records = read_log(tmp_path / "log")
+    assert len(records) == 7 and records[-1]["faults"] == ["serial_error"]
+
+
+def test_valve_board_unplugged_firmware_watchdog_vents(tmp_path):
+    rig, tracker, valves = make_rig(unplug=("valve", 5))
+    result = run(rig, tracker, valves, tmp_path, ticks=20)
+    assert result.status == "safety_stop" and not result.vented
+    assert "VENT NOT ACKNOWLEDGED" in result.reason and "watchdog" in result.reason
+    assert not rig.board.vented  # still pressurised right after the unplug ...
+    state = rig.final_valve_state(settle_s=1.0)  # ... until 3 silent periods have passed
+    assert state["vented"] and state["watchdog_vents"] == 1
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, RuntimeError])
+def test_ctrl_c_and_exceptions_vent_before_reraising(tmp_path, exc):
+    rig, tracker, valves = make_rig()
+
+    def controller(obs, target):
+        if controller.calls == 4:
+            raise exc("stop")
+        controller.calls += 1
+        return inverse_controller(obs, target)
+
+    controller.calls = 0
+    with pytest.raises(exc):
+        run(rig, tracker, valves, tmp_path, ticks=20, controller=controller)
+    assert rig.board.vented and rig.board.vent_frames >= 2
+    meta, records = read_log(tmp_path / "log")
+    assert meta["status"] == ("interrupted" if exc is KeyboardInterrupt else "error")
+    assert meta["vented"] and len(records) == 5 and "stop" in records[-1]
+
+
+def test_nonfinite_and_out_of_range_actions_never_reach_the_wire(tmp_path):
+    rig, tracker, valves = make_rig()
+    outputs = iter([[0.2, 0.1], [np.nan, 0.0], [5.0, -5.0], [np.inf, 1.0], [0.9, 0.9]] * 4)
+    result = run(rig, tracker, valves, tmp_path, ticks=20, controller=lambda o, t: np.array(next(outputs)),
+                 config=RigConfig(max_delta=0.5))
+    assert result.status == "completed"
+    _, records = read_log(tmp_path / "log")
+    assert result.faults["controller_nonfinite"] == 8
+    assert records[1]["setpoints_mbar"] == records[0]["setpoints_mbar"]  # NaN -> last safe action
+    assert "rate_limited" in records[2]["sanitize"] and "clipped" in records[2]["sanitize"]
+    actions = np.array([r["action"] for r in records])
+    assert np.all(np.abs(np.diff(actions, axis=0)) <= 0.5 + 1e-9) and np.all(np.abs(actions) <= 1)
+    assert all(0 <= v <= 500 for _, mbar in rig.board.history for v in mbar)
+
+
+def test_sanitize_action_units():
+    last = np.array([0.5, -0.5])
+    a, notes = sanitize_action([np.nan, 0], last, 0.2)
+    np.testing.assert_array_equal(a, last)
+    assert notes == ["nonfinite"]
+    a, notes = sanitize_action([3.0, -0.55], last, 0.2)
+    np.testing.assert_allclose(a, [0.7, -0.55])
+    assert notes == ["clipped", "rate_limited"]
+
+
+def test_dataset_from_log_segments_follow_the_convention():
+    def rec(tick, pos, applied, ok=True):
+        return {"tick": tick, "position_mm": pos, "applied_action": applied, "ack_ok": ok}
+
+    records = [rec(0, [0, 0], [0.1, 0]), rec(1, [1, 0], [0.2, 0]), rec(2, [2, 0], [0.3, 0]),
+               rec(3, None, [0.3, 0]), rec(4, [4, 0], [0.5, 0]), rec(5, [5, 0], [0.6, 0], ok=False),
+               rec(6, [6, 0], [0.7, 0]), rec(7, [7, 0], [0.8, 0])]
+    segments = dataset_from_log(records)
+    assert len(segments) == 3
+    (a0, p0), (a1, p1), (a2, p2) = segments
+    np.testing.assert_allclose(p0[:, 0], [0, 1, 2])
+    np.testing.assert_allclose(a0[:, 0], [0.1, 0.2])
+    np.testing.assert_allclose(p1[:, 0], [4, 5])
+    np.testing.assert_allclose(a1[:, 0], [0.5])
+    np.testing.assert_allclose(p2[:, 0], [6, 7])
+    np.testing.assert_allclose(a2[:, 0], [0.7])
+
+
+def test_torn_last_log_line_is_skipped(tmp_path):
+    log = RunLog(tmp_path, {"x": 1}, fsync=False)
+    log.append({"tick": 0, "position_mm": [1.0, 2.0]})
+    log.append({"tick": 1, "position_mm": [float("nan"), 2.0]})  # stored as a string, never NaN JSON
+    log.close({"status": "completed"})
+    with open(tmp_path / "ticks.jsonl", "a") as fh:
+        fh.write('{"tick": 2, "posi')
+    meta, records = read_log(tmp_path)
+    assert [r["tick"] for r in records] == [0, 1] and records[1]["position_mm"][0] == "nan"
+    assert meta["status"] == "completed"
+
+
+def test_collect_mode_writes_loadable_datasets_even_when_cut_off(tmp_path):
+    from jaxsoft._dataset import load_dataset
+
+    rig, tracker, valves = make_rig(kinds=("missing_marker",))
+    actions = np.clip(np.cumsum(np.random.default_rng(0).uniform(-0.1, 0.1, (60, 2)), axis=0), -1, 1)
+    recorder = DatasetRecorder(tmp_path / "data", robot="test", period_s=RigConfig().period_s, flush_every=5)
+
+    def on_tick(record):
+        recorder(record)
+        rig.faults.rate = 1.0 if record["tick"] in (19, 20) else 0.0  # two missing frames: a gap
+        if record["tick"] == 47:
+            raise KeyboardInterrupt  # cut off; the recorder is never closed
+
+    with pytest.raises(KeyboardInterrupt):
+        run_rig(tracker, valves, CollectPolicy(actions), ticks=60, calibration=rig.true_calibration,
+                config=RigConfig(max_delta=2.0), clock=rig.clock, on_tick=on_tick)
+    first = load_dataset(tmp_path / "data" / "dataset_000.npz")
+    assert first.n_samples == 19 and first.metadata["complete"] and first.metadata["source"] == "rig"
+    np.testing.assert_allclose(first.actions, np.round(actions[:19] * 500) / 500, atol=1e-9)
+    second = load_dataset(tmp_path / "data" / "dataset_001.npz")  # the flushed prefix of the cut-off part
+    assert second.n_samples == 25 and not second.metadata["complete"]
+    # the positions are those the robot really produced for the applied actions (noise 0.25 mm)
+    np.testing.assert_allclose(first.positions[1:], first.actions * GAIN, atol=1.5)
+
+
+def test_calibration_routine_recovers_the_tracker_transform(tmp_path):
+    rig, tracker, valves = make_rig()
+    valves.configure(RigConfig().period_s)
+
+    def read():
+        tool = tracker.read_frame().tool(1)
+        return np.asarray(tool.position_mm) if tool.usable else None
+
+    def apply(action):
+        valves.set_pressures(action_to_pressures(action))
+        rig.clock.sleep(0.3)
+
+    cal = run_calibration(read, apply, amplitude=0.6, frames=8)
+    true = rig.true_calibration
+    np.testing.assert_allclose(cal.x_axis, true.x_axis, atol=0.02)
+    np.testing.assert_allclose(cal.y_axis, true.y_axis, atol=0.02)
+    assert cal.residual_mm < 0.5
+    point = true.to_tracker([12.0, -7.0])
+    np.testing.assert_allclose(cal.to_robot(point), [12.0, -7.0], atol=0.5)
+    cal.save(tmp_path / "calibration.json")
+    assert PlaneCalibration.load(tmp_path / "calibration.json") == cal
+
+
+def test_calibration_rejects_degenerate_poses(tmp_path):
+    p = np.zeros((3, 3))
+    with pytest.raises(CalibrationError, match="span too small"):
+        calibration_from_poses(p, p, p, p + [0, 5, 0], p)
+    with pytest.raises(CalibrationError, match="degrees apart"):
+        calibration_from_poses(p, p + [5, 0, 0], p, p + [5, 0.5, 0], p)
+    bad = tmp_path / "cal.json"
+    bad.write_text(json.dumps({"origin_mm": [0, 0]}))
+    with pytest.raises(CalibrationError):
+        PlaneCalibration.load(bad)
+
+
+def test_pty_pair_speaks_the_same_bytes():
+    from hw_bridge import RealClock
+
+    device = SimulatedPolaris(lambda now: np.array([1.0, 2.0]), RealClock(), latency_s=0.0)
+    path, stop = serve_pty(device)
+    try:
+        with serial.Serial(path, 9600, timeout=1.0) as port:
+            client = NDIClient(port, timeout_s=1.0)
+            assert client.start([b"NDI\x00" + bytes(200)], reset=False) == [1]
+            tool = client.read_frame("TX").tool(1)
+            np.testing.assert_allclose(tool.position_mm, device.tracker_position(0.0), atol=0.006)
+            client.close()
+    finally:
+        stop()
+    assert device.commands[0] == "INIT:" and device.commands[-1] == "TSTOP:"

@@ -1,0 +1,334 @@
+"""Library side of ``jaxsoft rig``: build the controller, the targets and the devices, run, summarise.
+
+The CLI (:mod:`hw_bridge._cli_rig`) only parses flags and calls :func:`run_session`; tests and the
+benchmark call the same functions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ._calibration import PlaneCalibration, run_calibration
+from ._clock import RealClock, VirtualClock
+from ._errors import HardwareError
+from .rig import CollectPolicy, DatasetRecorder, RigConfig, RigResult, RunLog, TrackingPolicy, run_rig
+from .valve import action_to_pressures
+from .virtual import TRACKER_FAULTS, VALVE_FAULTS
+
+__all__ = [
+    "SessionConfig",
+    "circle_trajectory",
+    "make_targets",
+    "build_controller",
+    "timeouts_for",
+    "run_session",
+    "percentiles_ms",
+]
+
+CONTROLLERS = ("kinematics", "lstm", "hybrid")
+DEFAULT_FAULT_KINDS = tuple(sorted(set(TRACKER_FAULTS) | set(VALVE_FAULTS)))
+
+
+@dataclasses.dataclass
+class SessionConfig:
+    """Everything one ``jaxsoft rig`` run needs (see ``jaxsoft rig --help`` for each field)."""
+
+    virtual: bool = True
+    robot: str = "alpha0"
+    ticks: int = 400
+    rate_hz: float = 3.3
+    mode: str = "track"  # or "collect"
+    controller: str = "kinematics"
+    checkpoint: str | None = None
+    w: float = 0.1
+    trajectory: str = "circle"
+    fault_rate: float = 0.0
+    fault_kinds: tuple[str, ...] = DEFAULT_FAULT_KINDS
+    unplug: tuple[str, int] | None = None
+    log_dir: str | None = None
+    seed: int = 0
+    realtime: bool = False
+    calibrate: bool = False
+    calibration_file: str | None = None
+    hold_ticks: int = 3
+    max_missed_acks: int = 2
+    max_delta: float = 0.5
+    collect_max_delta: float = 0.1
+    tracker_mode: str = "TX"
+    tracker_port: str | None = None
+    valve_port: str | None = None
+    roms: tuple[str, ...] = ()
+    fsync: bool = True
+
+
+def circle_trajectory(n_targets: int, radius_mm: float = 15.0, center_mm=(0.0, 0.0)) -> np.ndarray:
+    """One circle of ``n_targets`` targets (mm), starting at angle 0, counter-clockwise."""
+    t = np.linspace(0.0, 2.0 * np.pi, n_targets, endpoint=False)
+    return np.stack([center_mm[0] + radius_mm * np.cos(t), center_mm[1] + radius_mm * np.sin(t)], axis=1)
+
+
+def make_targets(name: str, n_targets: int) -> np.ndarray:
+    """Targets (n_targets, 2) mm: "circle", or a trajectory the core library provides by that name.
+
+    Raises:
+        ValueError: an unknown trajectory name (the message lists the available ones).
+    """
+    if name == "circle":
+        return circle_trajectory(n_targets)
+    try:  # the paper's trajectories A and B, when the core library provides them
+        from jaxsoft import _trajectories  # type: ignore[attr-defined]
+    except ImportError:
+        _trajectories = None
+    if _trajectories is not None and hasattr(_trajectories, "trajectory"):
+        return np.asarray(_trajectories.trajectory(name, n_targets), float)
+    raise ValueError(f"unknown trajectory {name!r}; available: circle")
+
+
+def _load_checkpoint(path: str):
+    """Return (LSTMConfig, LSTMParams) from a checkpoint written by the trainer."""
+    try:
+        from jaxsoft import _checkpoint  # type: ignore[attr-defined]
+    except ImportError:
+        raise HardwareError("checkpoint loading needs jaxsoft._checkpoint, which this installation lacks") from None
+    loaded = _checkpoint.load_checkpoint(path)
+    if isinstance(loaded, tuple):
+        return loaded[0], loaded[1]
+    return loaded.config, loaded.params
+
+
+def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1):
+    """Build the host controller the simulator also runs.
+
+    Returns:
+        (host, description, parts): ``host`` a :class:`jaxsoft._controller.HostController`;
+        ``description`` a dict for the run metadata; ``parts`` None or a ``() -> dict`` giving
+        each sub-controller's action of the last tick (for the log).
+
+    Raises:
+        ValueError: unknown kind, or a checkpoint missing for "lstm" / "hybrid".
+    """
+    from jaxsoft._controller import HostController
+    from jaxsoft._kinematics import KinematicsController
+
+    if kind not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
+    kin = KinematicsController()
+    kin_params = kin.default_params()
+    if kind == "kinematics":
+        return HostController(kin, kin_params), {"controller": "kinematics"}, None
+    if checkpoint is None:
+        raise ValueError(f"controller {kind!r} needs --checkpoint (a trained LSTM)")
+    from jaxsoft._lstm import LSTMController
+
+    config, lstm_params = _load_checkpoint(checkpoint)
+    lstm = LSTMController(config)
+    desc = {"controller": kind, "checkpoint": os.fspath(checkpoint), "lstm_config": dataclasses.asdict(config)}
+    if kind == "lstm":
+        return HostController(lstm, lstm_params), desc, None
+    from jaxsoft._hybrid import HybridController, HybridParams
+
+    hybrid = HybridController(lstm, kin)
+    params = HybridParams(lstm_params, kin_params, w=w)
+    desc["w"] = w
+    return HostController(hybrid, params), desc, None
+
+
+def timeouts_for(period_s: float) -> tuple[float, float]:
+    """(tracker, valve) reply time-outs in s for a control period: short enough that a time-out plus
+    one valve retry fits in the period."""
+    return min(0.1, 0.3 * period_s), min(0.05, 0.15 * period_s)
+
+
+def percentiles_ms(values, qs=(50, 99)) -> dict[str, float | None]:
+    """{"p50": ..., "p99": ...} of ``values`` (s) in ms; None when empty."""
+    arr = np.asarray(values, float) * 1e3
+    return {f"p{q}": (float(np.percentile(arr, q)) if arr.size else None) for q in qs}
+
+
+def _virtual_plant(robot: str, period_s: float):
+    from jaxsoft._pneumatic import FourChamberRobot
+    from jaxsoft._robots import named_robot
+
+    return FourChamberRobot(period_s=period_s), named_robot(robot)
+
+
+def run_session(cfg: SessionConfig, *, plant=None, params=None,
+                on_tick: Callable[[dict], None] | None = None) -> dict:
+    """Run one rig session (virtual or real) and return its summary (JSON-ready dict).
+
+    Args:
+        cfg: the session configuration.
+        plant, params: override the virtual rig's plant (default: the core four-chamber robot
+            ``cfg.robot`` at the control period).
+        on_tick: extra per-tick callback.
+
+    Raises:
+        ValueError / HardwareError: bad configuration or a device that cannot be started.
+        KeyboardInterrupt: re-raised after venting and logging.
+    """
+    period = 1.0 / cfg.rate_hz
+    rig_config = RigConfig(rate_hz=cfg.rate_hz, hold_ticks=cfg.hold_ticks, max_missed_acks=cfg.max_missed_acks,
+                           max_delta=cfg.max_delta, tracker_mode=cfg.tracker_mode, fsync=cfg.fsync)
+    if cfg.mode not in ("track", "collect"):
+        raise ValueError(f"mode must be 'track' or 'collect', got {cfg.mode!r}")
+    if cfg.ticks < 1:
+        raise ValueError(f"ticks must be >= 1, got {cfg.ticks}")
+    tracker_timeout, valve_timeout = timeouts_for(period)
+    log_dir = cfg.log_dir or os.path.join(
+        "results", "rig", datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ"))
+
+    # policy first: a bad checkpoint or trajectory fails before any device is touched
+    host = None
+    parts = None
+    desc: dict[str, Any] = {"mode": cfg.mode}
+    if cfg.mode == "track":
+        host, cdesc, parts = build_controller(cfg.controller, checkpoint=cfg.checkpoint, w=cfg.w)
+        desc.update(cdesc)
+        targets = make_targets(cfg.trajectory, cfg.ticks)
+        desc["trajectory"] = cfg.trajectory
+        policy = TrackingPolicy(host, targets, extras=parts)
+    else:
+        import jax
+
+        from jaxsoft._rollout import random_smooth_actions
+
+        actions = np.asarray(random_smooth_actions(jax.random.PRNGKey(cfg.seed), cfg.ticks, 2,
+                                                   max_delta=cfg.collect_max_delta), float)
+        policy = CollectPolicy(actions)
+        desc["collect_max_delta"] = cfg.collect_max_delta
+
+    rig = None
+    if cfg.virtual:
+        from .virtual import VirtualRig
+
+        if plant is None:
+            plant, params = _virtual_plant(cfg.robot, period)
+        clock = RealClock() if cfg.realtime else VirtualClock()
+        rig = VirtualRig(plant, params, seed=cfg.seed, clock=clock, fault_rate=cfg.fault_rate,
+                         fault_kinds=cfg.fault_kinds, late_s=max(0.5, 3 * tracker_timeout), unplug=cfg.unplug)
+        tracker, valves = rig.connect(tracker_timeout_s=tracker_timeout, valve_timeout_s=valve_timeout)
+    else:
+        import serial
+
+        from .ndi import NDIClient
+        from .valve import ValveBoardClient
+
+        if not (cfg.tracker_port and cfg.valve_port and cfg.roms):
+            raise ValueError("the real rig needs --tracker-port, --valve-port and at least one --rom")
+        roms = []
+        for path in cfg.roms:
+            with open(path, "rb") as fh:
+                roms.append(fh.read())
+        clock = RealClock()
+        tracker_serial = serial.Serial(cfg.tracker_port, 9600, timeout=tracker_timeout)
+        valve_serial = serial.Serial(cfg.valve_port, 115200, timeout=valve_timeout)
+        tracker = NDIClient(tracker_serial, timeout_s=tracker_timeout)
+        tracker.start(roms)
+        valves = ValveBoardClient(valve_serial, timeout_s=valve_timeout)
+
+    # calibration: a file, the routine, or (virtual rig only) the exact simulated transform
+    if cfg.calibration_file:
+        calibration = PlaneCalibration.load(cfg.calibration_file)
+        cal_source = os.fspath(cfg.calibration_file)
+    elif cfg.calibrate:
+        valves.configure(period)
+
+        def read():
+            tool = tracker.read_frame(cfg.tracker_mode).tools[0]
+            return np.asarray(tool.position_mm) if tool.usable else None
+
+        def apply(action):
+            valves.set_pressures(action_to_pressures(action))
+            clock.sleep(period)
+
+        try:
+            calibration = run_calibration(read, apply)
+        finally:
+            valves.vent()
+        os.makedirs(log_dir, exist_ok=True)
+        calibration.save(os.path.join(log_dir, "calibration.json"))
+        cal_source = "routine"
+    elif rig is not None:
+        calibration = rig.true_calibration
+        cal_source = "virtual rig (exact transform)"
+    else:
+        raise ValueError("the real rig needs --calibration FILE or --calibrate")
+
+    # compile the controller before the first tick (never inside the loop)
+    if host is not None:
+        p0 = np.zeros(2)  # compilation depends on shapes and dtypes only
+        t_c = time.perf_counter()
+        host.reset(first_observation=p0)
+        host(p0, p0)
+        host.reset()
+        desc["compile_s"] = time.perf_counter() - t_c
+
+    metadata = {
+        "command": "jaxsoft rig",
+        "config": dataclasses.asdict(cfg),
+        "rig_config": dataclasses.asdict(rig_config),
+        "policy": desc,
+        "calibration": calibration.to_dict(),
+        "calibration_source": cal_source,
+        "tracker_timeout_s": tracker_timeout,
+        "valve_timeout_s": valve_timeout,
+    }
+    log = RunLog(log_dir, metadata, fsync=cfg.fsync)
+    recorder = None
+    callbacks = [cb for cb in (on_tick,) if cb is not None]
+    if cfg.mode == "collect":
+        recorder = DatasetRecorder(log_dir, robot=cfg.robot, period_s=period, extra={
+            "max_delta": cfg.collect_max_delta, "virtual": cfg.virtual, "seed": cfg.seed})
+        callbacks.insert(0, recorder)
+
+    def tick_callback(record: dict) -> None:
+        for cb in callbacks:
+            cb(record)
+
+    datasets: list[str] = []
+    try:
+        result = run_rig(tracker, valves, policy, ticks=cfg.ticks, calibration=calibration, config=rig_config,
+                         clock=clock, log=log, on_tick=tick_callback)
+    finally:
+        if recorder is not None:
+            datasets = recorder.close()
+    return summarise(result, rig=rig, host=host, datasets=datasets, period_s=period)
+
+
+def summarise(result: RigResult, *, rig=None, host=None, datasets=(), period_s: float = 0.3) -> dict:
+    """The JSON summary of a run: counts, faults, final valve state, latency and jitter figures."""
+    summary: dict[str, Any] = {
+        "status": result.status,
+        "reason": result.reason,
+        "ticks": result.ticks,
+        "records_logged": result.records,
+        "faults_detected": dict(sorted(result.faults.items())),
+        "faults_detected_total": int(sum(result.faults.values())),
+        "faults_handled": result.faults_handled,
+        "host_vent_acknowledged": result.vented,
+        "final_valve_mbar_acknowledged": result.final_valve_mbar,
+        "controller_latency_ms": percentiles_ms(result.controller_latency_s),
+        "tick_lateness_ms": percentiles_ms(result.lateness_s),
+        "deadline_misses": result.deadline_misses,
+        "log_dir": result.log_dir,
+    }
+    if host is not None:
+        summary["controller_traces"] = host.trace_count
+    if datasets:
+        summary["datasets"] = list(datasets)
+    if rig is not None:
+        summary["faults_injected"] = dict(sorted(rig.faults.counts.items()))
+        summary["faults_injected_total"] = int(sum(rig.faults.counts.values()))
+        # if the host could not vent, let the firmware watchdog's 3 periods pass before looking
+        settle = 0.0 if result.vented else 3.5 * max(period_s, 0.3)
+        summary["final_valve_state"] = rig.final_valve_state(settle_s=settle)
+        summary["virtual_clock_s"] = rig.clock.now()
+    return summary
+

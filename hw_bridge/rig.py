@@ -132,18 +132,23 @@ class TrackingPolicy:
         if self.targets.ndim != 2 or self.targets.shape[1] != 2 or not np.all(np.isfinite(self.targets)):
             raise ValueError(f"targets must be a finite (T, 2) array in mm, got shape {self.targets.shape}")
         self.extras = extras
+        self._stepped = False
 
     def target(self, tick: int) -> np.ndarray:
         return self.targets[min(tick, len(self.targets) - 1)]
 
     def act(self, tick: int, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         action = np.asarray(self.controller(obs, self.target(tick)), dtype=float)
+        self._stepped = True
         return action, (self.extras() if self.extras else {})
 
     def applied(self, action: np.ndarray) -> None:
+        """Tell the controller the action applied this tick (only on ticks where it was stepped:
+        on a held tick its history is left as it is)."""
         observe = getattr(self.controller, "observe_action", None)
-        if observe is not None:
+        if observe is not None and self._stepped:
             observe(action)
+        self._stepped = False
 
 
 class CollectPolicy:
@@ -326,12 +331,14 @@ class DatasetRecorder:
         robot: robot name for the metadata.
         period_s: control period, s.
         flush_every: samples between rewrites.
+        seed: the seed of the random actuation (metadata; None on a hand-driven run).
         extra: extra metadata (e.g. max_delta, seed).
     """
 
     def __init__(self, directory: str | os.PathLike, *, robot: str, period_s: float, flush_every: int = 20,
-                 extra: dict | None = None):
+                 seed: int | None = None, extra: dict | None = None):
         self.directory = os.fspath(directory)
+        self.seed = seed
         self.robot, self.period_s, self.flush_every = robot, period_s, flush_every
         self.extra = dict(extra or {})
         self.paths: list[str] = []
@@ -356,7 +363,7 @@ class DatasetRecorder:
         if self._writer is None:
             path = os.path.join(self.directory, f"dataset_{len(self.paths):03d}.npz")
             self._writer = DatasetWriter(path, robot=self.robot, period_s=self.period_s, first_position=position,
-                                         source="rig", flush_every=self.flush_every,
+                                         seed=self.seed, source="rig", flush_every=self.flush_every,
                                          extra=dict(self.extra, first_tick=record.get("tick")))
         elif self._pending is not None:
             self._writer.append(self._pending, position)

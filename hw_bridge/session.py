@@ -284,8 +284,8 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None,
     recorder = None
     callbacks = [cb for cb in (on_tick,) if cb is not None]
     if cfg.mode == "collect":
-        recorder = DatasetRecorder(log_dir, robot=cfg.robot, period_s=period, extra={
-            "max_delta": cfg.collect_max_delta, "virtual": cfg.virtual, "seed": cfg.seed})
+        recorder = DatasetRecorder(log_dir, robot=cfg.robot, period_s=period, seed=cfg.seed, extra={
+            "max_delta": cfg.collect_max_delta, "virtual_rig": cfg.virtual})
         callbacks.insert(0, recorder)
 
     def tick_callback(record: dict) -> None:

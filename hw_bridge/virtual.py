@@ -81,6 +81,7 @@ __all__ = [
     "default_tracker_transform",
     "make_rom",
     "LinearTestPlant",
+    "jitted_step",
 ]
 
 TRACKER_FAULTS = ("corrupt_crc", "drop_bytes", "late", "missing_marker", "out_of_volume")
@@ -278,6 +279,22 @@ class VirtualPort:
 # Robot
 
 
+_STEP_CACHE: dict = {}
+
+
+def jitted_step(plant):
+    """``jax.jit(plant.step)``, compiled once per (hashable) plant configuration and reused."""
+    import jax
+
+    try:
+        step = _STEP_CACHE.get(plant)
+    except TypeError:  # an unhashable plant: no caching
+        return jax.jit(plant.step)
+    if step is None:
+        step = _STEP_CACHE[plant] = jax.jit(plant.step)
+    return step
+
+
 class VirtualRobot:
     """The physical robot behind the virtual devices: a jaxsoft plant stepped once per applied SET.
 
@@ -295,7 +312,7 @@ class VirtualRobot:
         self._jax = jax
         self.plant = plant
         self.params = params
-        self._step = jax.jit(plant.step)
+        self._step = jitted_step(plant)
         self.settle_s = settle_s
         self.state = plant.init(params)
         self._key = key

@@ -1,0 +1,81 @@
+"""``jaxsoft rig --virtual`` end to end through the CLI dispatcher (a fast stand-in plant)."""
+
+from __future__ import annotations
+
+import json
+
+import jax.numpy as jnp
+import pytest
+
+from hw_bridge import session
+from hw_bridge.rig import read_log
+from hw_bridge.virtual import LinearTestPlant
+from jaxsoft.cli import main
+
+
+@pytest.fixture
+def fast_plant(monkeypatch):
+    """Replace the core robot by the quasi-static stand-in (the CLI path is what is under test)."""
+    monkeypatch.setattr(session, "_virtual_plant", lambda robot, period: (
+        LinearTestPlant(period_s=period), (jnp.array([30.0, 25.0]), jnp.array([0.5, -0.5]))))
+
+
+def _summary(capsys) -> dict:
+    out = capsys.readouterr().out
+    return json.loads(out)
+
+
+def test_rig_virtual_runs_and_logs(fast_plant, tmp_path, capsys):
+    code = main(["rig", "--virtual", "--ticks", "25", "--log", str(tmp_path / "run"), "--no-fsync"])
+    summary = _summary(capsys)
+    assert code == 0 and summary["status"] == "completed"
+    assert summary["ticks"] == 25 and summary["records_logged"] == 25
+    assert summary["final_valve_state"]["vented"] and summary["controller_traces"] == 1
+    meta, records = read_log(tmp_path / "run")
+    assert meta["status"] == "completed" and meta["policy"]["controller"] == "kinematics"
+    assert meta["calibration_source"].startswith("virtual rig") and len(records) == 25
+
+
+def test_rig_virtual_fault_injection_run(fast_plant, tmp_path, capsys):
+    code = main(["rig", "--virtual", "--ticks", "80", "--fault-rate", "0.1", "--seed", "2",
+                 "--log", str(tmp_path / "faults"), "--no-fsync"])
+    summary = _summary(capsys)
+    assert code in (0, 3)
+    assert summary["faults_injected_total"] >= 5
+    assert summary["faults_detected_total"] == summary["faults_injected_total"]
+    assert summary["faults_handled"] == summary["faults_detected_total"]
+    assert summary["records_logged"] == summary["ticks"]
+    assert summary["final_valve_state"]["vented"]
+
+
+def test_rig_virtual_unplugged_valve_board_exits_3_and_watchdog_vents(fast_plant, tmp_path, capsys):
+    code = main(["rig", "--virtual", "--ticks", "30", "--unplug", "valve", "--unplug-at", "8",
+                 "--log", str(tmp_path / "unplug"), "--no-fsync"])
+    summary = _summary(capsys)
+    assert code == 3 and summary["status"] == "safety_stop"
+    assert not summary["host_vent_acknowledged"]
+    assert summary["final_valve_state"]["vented"] and summary["final_valve_state"]["watchdog_vents"] == 1
+
+
+def test_rig_virtual_collect_mode_with_calibration_routine(fast_plant, tmp_path, capsys):
+    from jaxsoft._dataset import load_dataset
+
+    code = main(["rig", "--virtual", "--mode", "collect", "--ticks", "40", "--calibrate",
+                 "--log", str(tmp_path / "data"), "--no-fsync"])
+    summary = _summary(capsys)
+    assert code == 0 and len(summary["datasets"]) == 1
+    data = load_dataset(summary["datasets"][0])
+    assert data.n_samples == 39 and data.metadata["complete"] and data.metadata["robot"] == "alpha0"
+    assert (tmp_path / "data" / "calibration.json").is_file()
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--virtual", "--fault-rate", "2"], "--fault-rate"),
+    (["--virtual", "--controller", "hybrid"], "needs --checkpoint"),
+    (["--ticks", "5"], "--tracker-port"),
+    (["--virtual", "--fault-kinds", "gremlins"], "unknown"),
+    (["--virtual", "--trajectory", "zigzag", "--ticks", "3"], "unknown trajectory"),
+])
+def test_rig_user_errors_exit_2(fast_plant, tmp_path, capsys, argv, message):
+    assert main(["rig", *argv, "--log", str(tmp_path / "x")]) == 2
+    assert message in capsys.readouterr().err

@@ -44,6 +44,7 @@ __all__ = [
     "lstm_features",
     "lstm_action",
     "compute_normalisation",
+    "dropout_masks",
 ]
 
 
@@ -144,9 +145,11 @@ class LSTMParams(NamedTuple):
 class LSTMNet(nn.Module):
     """Stacked LSTM (Eq. 1) + linear head, on one sequence of shape ``(window, features)``.
 
-    ``__call__(x, dropout_rate=0.0, dropout_key=None)``: dropout between layers is applied only when a
-    key is given; ``dropout_rate`` may be a traced value (so configurations differing only in dropout
-    can be vmapped together). Returns the normalised action, shape ``(act_dim,)``.
+    ``__call__(x, dropout_mask=None)``: ``dropout_mask`` of shape ``(layers - 1, window, hidden)``
+    multiplies the output of every layer but the last (inverted dropout: entries ``0`` or
+    ``1 / (1 - rate)``, see :func:`dropout_masks`); ``None`` at inference. Passing the mask rather
+    than a key keeps the rate a traced value and draws the random bits for a whole batch at once.
+    Returns the normalised action, shape ``(act_dim,)``.
     """
 
     hidden: int
@@ -154,7 +157,7 @@ class LSTMNet(nn.Module):
     act_dim: int
 
     @nn.compact
-    def __call__(self, x, dropout_rate=0.0, dropout_key=None):
+    def __call__(self, x, dropout_mask=None):
         H = self.hidden
         bound = 1.0 / np.sqrt(H)
         uniform = lambda key, shape, dtype=jnp.float32: jax.random.uniform(  # noqa: E731
@@ -177,12 +180,17 @@ class LSTMNet(nn.Module):
 
             zeros = jnp.zeros((H,), gates_in.dtype)
             _, h_seq = jax.lax.scan(cell, (zeros, zeros), gates_in)
-            if dropout_key is not None and layer < self.layers - 1:
-                key = jax.random.fold_in(dropout_key, layer)
-                keep = 1.0 - dropout_rate
-                mask = jax.random.bernoulli(key, keep, h_seq.shape)
-                h_seq = jnp.where(mask, h_seq / keep, 0.0)
+            if dropout_mask is not None and layer < self.layers - 1:
+                h_seq = h_seq * dropout_mask[layer]
         return nn.Dense(self.act_dim, name="head")(h_seq[-1])
+
+
+def dropout_masks(key, rate, batch: int, config: LSTMConfig) -> Float[Array, "batch layers_1 window hidden"]:
+    """Inverted-dropout masks for a batch: ``bernoulli(1 - rate) / (1 - rate)``, shape
+    ``(batch, layers - 1, window, hidden)``; ``rate`` may be traced (``0`` gives all ones)."""
+    keep = 1.0 - rate
+    shape = (batch, max(config.layers - 1, 0), config.window, config.hidden)
+    return jax.random.bernoulli(key, keep, shape).astype(jnp.float32) / keep
 
 
 def _net(config: LSTMConfig) -> LSTMNet:

@@ -34,3 +34,13 @@ def closed_loop(controller, params, targets, x0=None, M=M_MM, lag=0.6):
 def circle_targets(n=60, radius_mm=12.0, dtype=jnp.float32):
     s = jnp.linspace(0.0, 2 * jnp.pi, n, dtype=dtype)
     return jnp.stack([radius_mm * jnp.cos(s), radius_mm * jnp.sin(s)], axis=1)
+
+
+def synthetic_run(T, seed=0, lag=0.6, noise_mm=0.25, max_delta=0.1):
+    """A random smooth actuation run of the lag plant in the dataset convention: (actions (T, 2), positions (T + 1, 2))."""
+    rng = np.random.default_rng(seed)
+    a = np.clip(np.cumsum(rng.uniform(-max_delta, max_delta, (T, 2)), axis=0), -1, 1)
+    x = np.zeros((T + 1, 2))
+    for t in range(T):
+        x[t + 1] = x[t] + lag * (M_MM @ a[t] - x[t])
+    return a, x + rng.normal(0, noise_mm, x.shape)

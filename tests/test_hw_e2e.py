@@ -1,0 +1,64 @@
+"""End to end: the virtual rig (bytes, serial time-outs, 1 mbar quantisation, calibration) against
+the simulator loop on the same robot, trajectory, controller and noise keys.
+
+The reference is a Python loop over the same ``plant.step`` and the same compiled controller step
+(:class:`jaxsoft.HostController`), because the core library has no batched closed-loop simulator
+entry point yet; both consume the same PRNG key sequence, so the only differences left are what
+the rig adds (set-points quantised to 1 mbar, positions to 0.01 mm on the TX wire).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hw_bridge.rig import read_log, tracking_error
+from hw_bridge.session import SessionConfig, circle_trajectory, run_session
+from hw_bridge.virtual import jitted_step
+
+TICKS = 60
+SEED = 4
+
+
+@pytest.mark.slow
+def test_virtual_rig_tracking_error_matches_simulator(tmp_path):
+    from jaxsoft._controller import HostController
+    from jaxsoft._kinematics import KinematicsController
+    from jaxsoft._pneumatic import FourChamberRobot
+    from jaxsoft._robots import named_robot
+
+    rate = 3.3
+    plant, params = FourChamberRobot(period_s=1.0 / rate), named_robot("alpha1")
+    cfg = SessionConfig(virtual=True, robot="alpha1", ticks=TICKS, rate_hz=rate, controller="kinematics",
+                        trajectory="circle", seed=SEED, max_delta=2.0, log_dir=str(tmp_path / "rig"), fsync=False)
+    summary = run_session(cfg, plant=plant, params=params)
+    assert summary["status"] == "completed" and summary["controller_traces"] == 1
+    _, records = read_log(tmp_path / "rig")
+    rig_err = tracking_error(records)
+
+    # the simulator: same plant step, same controller step, same keys (boot step + initial vent)
+    step = jitted_step(plant)
+    key = jax.random.PRNGKey(SEED)
+    state = plant.init(params)
+    for _ in range(2):
+        key, sub = jax.random.split(key)
+        state, obs = step(params, state, jnp.zeros(2, jnp.float32), sub)
+    kin = KinematicsController()
+    host = HostController(kin, kin.default_params())
+    targets = circle_trajectory(TICKS)
+    sim_err = []
+    for k in range(TICKS):
+        action = host(np.asarray(obs), targets[k])
+        key, sub = jax.random.split(key)
+        state, obs = step(params, state, jnp.asarray(action, jnp.float32), sub)
+        sim_err.append(float(np.linalg.norm(np.asarray(obs) - targets[k])))
+    sim_err = np.asarray(sim_err[:-1])
+
+    assert rig_err.shape == sim_err.shape == (TICKS - 1,)
+    # within the tracker's noise (0.25 mm RMS): the mean error, and tick by tick
+    assert abs(rig_err.mean() - sim_err.mean()) < 0.15, (rig_err.mean(), sim_err.mean())
+    assert np.median(np.abs(rig_err - sim_err)) < 0.5
+    # and the error itself is the simulator's order: the closed loop works through the bytes
+    assert rig_err[10:].mean() < 3.0

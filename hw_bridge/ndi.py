@@ -452,15 +452,19 @@ class NDIClient:
 
     Args:
         port: an open ``serial.Serial`` (or a virtual port with the same methods).
-        timeout_s: how long to wait for each reply, in s.
+        timeout_s: how long to wait for each tracking reply (TX/BX) and ``command`` call, in s.
+        startup_timeout_s: how long to wait for each reply during start-up and reset, in s
+            (replies at 9600 baud and PINIT take far longer than a tracking frame).
         sleep: the function used for the post-COMM pause (``time.sleep`` on a real rig; the
             virtual rig passes its own clock's sleep).
     """
 
-    def __init__(self, port: SerialLike, *, timeout_s: float = 1.0,
+    def __init__(self, port: SerialLike, *, timeout_s: float = 1.0, startup_timeout_s: float = 2.0,
                  sleep: Callable[[float], None] = time.sleep):
         self.port = port
         self.timeout_s = timeout_s
+        self.startup_timeout_s = startup_timeout_s
+        self._timeout = timeout_s
         self._sleep = sleep
         self.handles: list[int] = []
         self.tracking = False
@@ -476,7 +480,7 @@ class NDIClient:
             if len(data) >= MAX_TEXT_REPLY:
                 raise NDIProtocolError(f"reply to {command!r} exceeds {MAX_TEXT_REPLY} bytes without CR")
             raise NDITimeoutError(
-                f"no complete reply to {command!r} within {self.timeout_s} s (got {len(data)} bytes)"
+                f"no complete reply to {command!r} within {self._timeout} s (got {len(data)} bytes)"
             )
         return data
 
@@ -491,12 +495,12 @@ class NDIClient:
             NDITimeoutError: no complete reply within ``timeout_s``.
             NDIProtocolError: a malformed reply.
         """
-        self.port.timeout = self.timeout_s
+        self.port.timeout = self._timeout
         self.port.reset_input_buffer()
         self.port.write(frame_command(text))
         first = self.port.read(1)
         if not first:
-            raise NDITimeoutError(f"no reply to {text!r} within {self.timeout_s} s")
+            raise NDITimeoutError(f"no reply to {text!r} within {self._timeout} s")
         reply = parse_reply(self._read_text(first, text), text)
         if reply == "RESET" and not expect_reset:
             self.tracking = False
@@ -517,13 +521,17 @@ class NDIClient:
             NDIProtocolError: the device did not answer RESET.
         """
         self.port.baudrate = 9600
-        self.port.timeout = self.timeout_s
-        self.port.reset_input_buffer()
-        self.port.send_break(0.25)
-        first = self.port.read(1)
-        if not first:
-            raise NDITimeoutError(f"no RESET after a serial break within {self.timeout_s} s")
-        reply = parse_reply(self._read_text(first, "<break>"), "<break>")
+        previous, self._timeout = self._timeout, self.startup_timeout_s
+        try:
+            self.port.timeout = self._timeout
+            self.port.reset_input_buffer()
+            self.port.send_break(0.25)
+            first = self.port.read(1)
+            if not first:
+                raise NDITimeoutError(f"no RESET after a serial break within {self._timeout} s")
+            reply = parse_reply(self._read_text(first, "<break>"), "<break>")
+        finally:
+            self._timeout = previous
         if reply != "RESET":
             raise NDIProtocolError(f"serial break answered {reply!r}, want 'RESET'")
         self.tracking = False
@@ -549,6 +557,14 @@ class NDIClient:
             raise ValueError("start() needs at least one tool ROM")
         self._roms = [bytes(r) for r in roms]
         self._baud = baud
+        self._timeout = self.startup_timeout_s
+        try:
+            return self._start(reset)
+        finally:
+            self._timeout = self.timeout_s
+
+    def _start(self, reset: bool) -> list[int]:
+        baud = self._baud
         if reset:
             self.reset()
         else:
@@ -601,12 +617,12 @@ class NDIClient:
             return parse_tx(self.command("TX:0801"))
         if mode != "BX":
             raise ValueError(f"mode must be 'TX' or 'BX', got {mode!r}")
-        self.port.timeout = self.timeout_s
+        self.port.timeout = self._timeout
         self.port.reset_input_buffer()
         self.port.write(frame_command("BX:0801"))
         head = self.port.read(2)
         if len(head) < 2:
-            raise NDITimeoutError(f"no BX reply within {self.timeout_s} s")
+            raise NDITimeoutError(f"no BX reply within {self._timeout} s")
         if head != BX_MAGIC:  # a text reply: ERRORxx or RESET
             reply = parse_reply(self._read_text(head, "BX:0801"), "BX:0801")
             if reply == "RESET":

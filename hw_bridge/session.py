@@ -143,7 +143,7 @@ def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1
 def timeouts_for(period_s: float) -> tuple[float, float]:
     """(tracker, valve) reply time-outs in s for a control period: short enough that a time-out plus
     one valve retry fits in the period."""
-    return min(0.1, 0.3 * period_s), min(0.05, 0.15 * period_s)
+    return min(0.1, 0.45 * period_s), min(0.05, 0.2 * period_s)
 
 
 def percentiles_ms(values, qs=(50, 99)) -> dict[str, float | None]:
@@ -159,7 +159,7 @@ def _virtual_plant(robot: str, period_s: float):
     return FourChamberRobot(period_s=period_s), named_robot(robot)
 
 
-def run_session(cfg: SessionConfig, *, plant=None, params=None,
+def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
                 on_tick: Callable[[dict], None] | None = None) -> dict:
     """Run one rig session (virtual or real) and return its summary (JSON-ready dict).
 
@@ -167,6 +167,8 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None,
         cfg: the session configuration.
         plant, params: override the virtual rig's plant (default: the core four-chamber robot
             ``cfg.robot`` at the control period).
+        host: a ready :class:`jaxsoft.HostController` to use instead of building ``cfg.controller``
+            (e.g. the benchmark's untrained LSTM).
         on_tick: extra per-tick callback.
 
     Raises:
@@ -185,11 +187,13 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None,
         "results", "rig", datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ"))
 
     # policy first: a bad checkpoint or trajectory fails before any device is touched
-    host = None
     parts = None
     desc: dict[str, Any] = {"mode": cfg.mode}
     if cfg.mode == "track":
-        host, cdesc, parts = build_controller(cfg.controller, checkpoint=cfg.checkpoint, w=cfg.w)
+        if host is None:
+            host, cdesc, parts = build_controller(cfg.controller, checkpoint=cfg.checkpoint, w=cfg.w)
+        else:
+            cdesc = {"controller": type(host.controller).__name__, "given": True}
         desc.update(cdesc)
         targets = make_targets(cfg.trajectory, cfg.ticks)
         desc["trajectory"] = cfg.trajectory
@@ -267,6 +271,7 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None,
         t_c = time.perf_counter()
         host.reset(first_observation=p0)
         host(p0, p0)
+        host.observe_action(np.zeros(2))
         host.reset()
         desc["compile_s"] = time.perf_counter() - t_c
 

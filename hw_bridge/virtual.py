@@ -153,8 +153,8 @@ class FaultInjector:
 class VirtualPort:
     """A pyserial-like port joined to a device model, on a shared clock.
 
-    Replies arrive ``latency + 10 bits/byte / baud`` after the command; ``read``/``read_until``
-    honour ``timeout`` (s) on the clock; ``reset_input_buffer`` drops only bytes already arrived
+    Reply bytes arrive one by one, 10 bits / baud apart, starting ``latency`` after the command;
+    each ``read``/``read_until`` call honours ``timeout`` (s) on the clock, as pyserial does; ``reset_input_buffer`` drops only bytes already arrived
     (a late reply still in flight arrives later, as on a real line). A host/device baud mismatch
     garbles every byte. After :meth:`unplug` every call raises ``serial.SerialException``.
     """
@@ -187,8 +187,9 @@ class VirtualPort:
                 continue
             if device_baud != self.baudrate:
                 payload = bytes(self._rng.integers(0, 256, len(payload), dtype=np.uint8))
-            ready = start + delay + 10.0 * len(payload) / device_baud
-            self._incoming.append([ready, payload])
+            byte_s = 10.0 / device_baud
+            # [time the first byte is complete, time per byte, bytes]: bytes arrive one by one
+            self._incoming.append([start + delay + byte_s, byte_s, bytes(payload)])
         self._incoming.sort(key=lambda item: item[0])
 
     def write(self, data: bytes) -> int:
@@ -212,29 +213,44 @@ class VirtualPort:
     def _consume(self, n: int) -> bytes:
         out = bytearray()
         while n > 0 and self._incoming:
-            ready, data = self._incoming[0]
+            first, byte_s, data = self._incoming[0]
             take = data[:n]
             out += take
             n -= len(take)
             if len(take) == len(data):
                 self._incoming.pop(0)
             else:
-                self._incoming[0][1] = data[len(take):]
+                self._incoming[0] = [first + len(take) * byte_s, byte_s, data[len(take):]]
         return bytes(out)
+
+    def _arrived(self, now: float) -> int:
+        count = 0
+        for first, byte_s, data in self._incoming:
+            if first > now:
+                break
+            count += min(len(data), int((now - first) / byte_s + 1e-9) + 1)
+            if count and first + (len(data) - 1) * byte_s > now:
+                break  # bytes of later chunks cannot have overtaken this one
+        return count
 
     def _read(self, satisfied: Callable[[bytes], int | None]) -> bytes:
         self._check()
         now = self.clock.now()
         deadline = math.inf if self.timeout is None else now + self.timeout
-        acc = b""
-        for ready, data in self._incoming:
-            if ready > deadline:
-                break
-            acc += data
-            n = satisfied(acc)
-            if n is not None:
-                self.clock.sleep_until(ready)
-                return self._consume(n)
+        acc = bytearray()
+        for first, byte_s, data in self._incoming:
+            for i, byte in enumerate(data):
+                t = first + i * byte_s
+                if t > deadline:
+                    break
+                acc.append(byte)
+                n = satisfied(bytes(acc))
+                if n is not None:
+                    self.clock.sleep_until(t)
+                    return self._consume(n)
+            else:
+                continue
+            break
         if math.isinf(deadline):
             return self._consume(len(acc))  # nothing more will come: return what there is
         self.clock.sleep_until(deadline)
@@ -246,9 +262,8 @@ class VirtualPort:
 
     def read_until(self, expected: bytes = b"\n", size: int | None = None) -> bytes:
         def satisfied(acc: bytes) -> int | None:
-            i = acc.find(expected)
-            if i >= 0 and (size is None or i + len(expected) <= size):
-                return i + len(expected)
+            if acc.endswith(expected) and (size is None or len(acc) <= size):
+                return len(acc)
             if size is not None and len(acc) >= size:
                 return size
             return None
@@ -257,13 +272,12 @@ class VirtualPort:
 
     @property
     def in_waiting(self) -> int:
-        now = self.clock.now()
-        return sum(len(d) for t, d in self._incoming if t <= now)
+        return self._arrived(self.clock.now())
 
     def reset_input_buffer(self) -> None:
+        """Drop the bytes that have arrived; bytes still on the line arrive later."""
         self._check()
-        now = self.clock.now()
-        self._incoming = [item for item in self._incoming if item[0] > now]
+        self._consume(self._arrived(self.clock.now()))
 
     def reset_output_buffer(self) -> None:
         self._check()

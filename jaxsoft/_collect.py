@@ -29,7 +29,7 @@ DEFAULT_MAX_DELTA = 0.1
 
 
 def _random_actions(key, n_samples: int, act_dim: int, max_delta: float):
-    from . import random_smooth_actions  # the plants' module (lazy: jaxsoft/__init__ imports this one)
+    from ._rollout import random_smooth_actions  # lazy: keeps this module importable without the plants
 
     return random_smooth_actions(key, n_samples, act_dim, max_delta)
 

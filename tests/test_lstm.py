@@ -75,11 +75,12 @@ def test_label_is_table1_name():
 
 
 def test_dropout_masks_rate_and_scale():
-    m = dropout_masks(jax.random.PRNGKey(0), 0.3, 64, LSTMConfig(layers=3, window=4, hidden=32))
+    masks = jax.jit(dropout_masks, static_argnums=(2, 3))
+    m = masks(jax.random.PRNGKey(0), 0.3, 64, LSTMConfig(layers=3, window=4, hidden=32))
     assert m.shape == (64, 2, 4, 32)
     assert abs(float(jnp.mean(m == 0)) - 0.3) < 0.02
     np.testing.assert_allclose(np.unique(np.asarray(m)), [0.0, 1 / 0.7], rtol=1e-6)
-    assert bool(jnp.all(dropout_masks(jax.random.PRNGKey(0), 0.0, 4, SMALL) == 1.0))
+    assert bool(jnp.all(masks(jax.random.PRNGKey(0), 0.0, 4, SMALL) == 1.0))
 
 
 def test_gradient_matches_finite_differences_and_is_finite():
@@ -87,10 +88,11 @@ def test_gradient_matches_finite_differences_and_is_finite():
     variables = init_lstm_params(SMALL, jax.random.PRNGKey(2)).variables
     x = jax.random.normal(jax.random.PRNGKey(3), (SMALL.window, SMALL.features))
 
+    @jax.jit
     def f(v):
         return jnp.sum(net.apply(v, x) ** 2)
 
-    g = jax.grad(f)(variables)
+    g = jax.jit(jax.grad(f))(variables)
     assert all(bool(jnp.all(jnp.isfinite(leaf))) for leaf in jax.tree_util.tree_leaves(g))
     direction = jax.tree_util.tree_map(lambda a: jax.random.normal(jax.random.PRNGKey(4), a.shape), variables)
     eps = 1e-2

@@ -119,28 +119,36 @@ class TrackingPolicy:
             :class:`jaxsoft.HostController`. If it has ``observe_action``, it is told the action
             really applied (after clamping, rate limiting and 1 mbar quantisation).
         targets: (T, 2) mm; tick k uses ``targets[min(k, T - 1)]`` as the desired next position.
-        extras: optional ``() -> dict`` called after each step, logged as the record's
-            ``controllers`` field (e.g. each sub-controller's action).
+        probe: optional ``(state_before, obs, target) -> dict`` evaluated after each step with the
+            controller's state from before it (``controller.state``), logged as the record's
+            ``controllers`` field (e.g. each sub-controller's action). It is not part of the
+            measured controller latency.
     """
 
     mode = "track"
 
     def __init__(self, controller: Callable[[np.ndarray, np.ndarray], np.ndarray], targets: np.ndarray,
-                 extras: Callable[[], dict] | None = None):
+                 probe: Callable[[Any, np.ndarray, np.ndarray], dict] | None = None):
         self.controller = controller
         self.targets = np.asarray(targets, float)
         if self.targets.ndim != 2 or self.targets.shape[1] != 2 or not np.all(np.isfinite(self.targets)):
             raise ValueError(f"targets must be a finite (T, 2) array in mm, got shape {self.targets.shape}")
-        self.extras = extras
+        self.probe = probe
+        self.last_latency_s: float | None = None
         self._stepped = False
 
     def target(self, tick: int) -> np.ndarray:
         return self.targets[min(tick, len(self.targets) - 1)]
 
     def act(self, tick: int, obs: np.ndarray) -> tuple[np.ndarray, dict]:
-        action = np.asarray(self.controller(obs, self.target(tick)), dtype=float)
+        target = self.target(tick)
+        before = getattr(self.controller, "state", None)
+        t = time.perf_counter()
+        action = np.asarray(self.controller(obs, target), dtype=float)
+        self.last_latency_s = time.perf_counter() - t
         self._stepped = True
-        return action, (self.extras() if self.extras else {})
+        extras = self.probe(before, obs, target) if (self.probe is not None and before is not None) else {}
+        return action, extras
 
     def applied(self, action: np.ndarray) -> None:
         """Tell the controller the action applied this tick (only on ticks where it was stepped:
@@ -507,7 +515,8 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
                 bad_ticks = 0
                 t_c = time.perf_counter()
                 proposed, extras = policy.act(tick, position)
-                latencies.append(time.perf_counter() - t_c)
+                measured = getattr(policy, "last_latency_s", None)
+                latencies.append(time.perf_counter() - t_c if measured is None else measured)
                 record["controller_latency_s"] = latencies[-1]
                 record["proposed_action"] = proposed
                 if extras:

@@ -17,7 +17,6 @@ import numpy as np
 
 from ._calibration import PlaneCalibration, run_calibration
 from ._clock import RealClock, VirtualClock
-from ._errors import HardwareError
 from .rig import CollectPolicy, DatasetRecorder, RigConfig, RigResult, RunLog, TrackingPolicy, run_rig
 from .valve import action_to_pressures
 from .virtual import TRACKER_FAULTS, VALVE_FAULTS
@@ -92,24 +91,23 @@ def make_targets(name: str, n_targets: int) -> np.ndarray:
 
 
 def _load_checkpoint(path: str):
-    """Return (LSTMConfig, LSTMParams) from a checkpoint written by the trainer."""
-    try:
-        from jaxsoft import _checkpoint  # type: ignore[attr-defined]
-    except ImportError:
-        raise HardwareError("checkpoint loading needs jaxsoft._checkpoint, which this installation lacks") from None
-    loaded = _checkpoint.load_checkpoint(path)
-    if isinstance(loaded, tuple):
-        return loaded[0], loaded[1]
-    return loaded.config, loaded.params
+    """Return (LSTMConfig, LSTMParams, extra dict) from a checkpoint written by the trainer.
+
+    Raises:
+        CheckpointError: a missing or corrupt file (from :func:`jaxsoft._checkpoint.load_checkpoint`).
+    """
+    from jaxsoft._checkpoint import load_checkpoint
+
+    return load_checkpoint(path)
 
 
 def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1):
     """Build the host controller the simulator also runs.
 
     Returns:
-        (host, description, parts): ``host`` a :class:`jaxsoft._controller.HostController`;
-        ``description`` a dict for the run metadata; ``parts`` None or a ``() -> dict`` giving
-        each sub-controller's action of the last tick (for the log).
+        (host, description, probe): ``host`` a :class:`jaxsoft._controller.HostController`;
+        ``description`` a dict for the run metadata; ``probe`` None or a
+        :func:`hybrid_probe` giving each sub-controller's action (for the log).
 
     Raises:
         ValueError: unknown kind, or a checkpoint missing for "lstm" / "hybrid".
@@ -127,9 +125,10 @@ def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1
         raise ValueError(f"controller {kind!r} needs --checkpoint (a trained LSTM)")
     from jaxsoft._lstm import LSTMController
 
-    config, lstm_params = _load_checkpoint(checkpoint)
+    config, lstm_params, extra = _load_checkpoint(checkpoint)
     lstm = LSTMController(config)
-    desc = {"controller": kind, "checkpoint": os.fspath(checkpoint), "lstm_config": dataclasses.asdict(config)}
+    desc = {"controller": kind, "checkpoint": os.fspath(checkpoint), "lstm_config": dataclasses.asdict(config),
+            "checkpoint_extra": extra}
     if kind == "lstm":
         return HostController(lstm, lstm_params), desc, None
     from jaxsoft._hybrid import HybridController, HybridParams
@@ -137,7 +136,26 @@ def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1
     hybrid = HybridController(lstm, kin)
     params = HybridParams(lstm_params, kin_params, w=w)
     desc["w"] = w
-    return HostController(hybrid, params), desc, None
+    return HostController(hybrid, params), desc, hybrid_probe(hybrid, params)
+
+
+def hybrid_probe(hybrid, params):
+    """A ``(state_before, obs, target) -> dict`` giving the LSTM's and the kinematics controller's own
+    actions at a tick (Eq. 5's ``a_LSTM`` and ``a_K``), for the log. It evaluates the same pure
+    sub-controller steps on the state from before the tick; the rig's state is not touched."""
+    import jax
+
+    @jax.jit
+    def parts(state, obs, target):
+        _, a_off = hybrid.offline.step(params.offline, state.offline, obs, target)
+        _, a_on = hybrid.online.step(params.online, state.online, obs, target)
+        return a_off, a_on
+
+    def probe(state, obs, target) -> dict:
+        a_off, a_on = parts(state, np.asarray(obs, np.float32), np.asarray(target, np.float32))
+        return {"lstm": np.asarray(a_off, float), "kinematics": np.asarray(a_on, float)}
+
+    return probe
 
 
 def timeouts_for(period_s: float) -> tuple[float, float]:
@@ -197,7 +215,7 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
         desc.update(cdesc)
         targets = make_targets(cfg.trajectory, cfg.ticks)
         desc["trajectory"] = cfg.trajectory
-        policy = TrackingPolicy(host, targets, extras=parts)
+        policy = TrackingPolicy(host, targets, probe=parts)
     else:
         import jax
 

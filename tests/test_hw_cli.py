@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from hw_bridge import session
@@ -79,3 +80,31 @@ def test_rig_virtual_collect_mode_with_calibration_routine(fast_plant, tmp_path,
 def test_rig_user_errors_exit_2(fast_plant, tmp_path, capsys, argv, message):
     assert main(["rig", *argv, "--log", str(tmp_path / "x")]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow  # about 10 s on a loaded 2-core machine: the hybrid and its probe compile
+def test_rig_virtual_hybrid_from_checkpoint_logs_each_controllers_action(fast_plant, tmp_path, capsys):
+    import jax
+
+    from jaxsoft._checkpoint import save_checkpoint
+    from jaxsoft._lstm import LSTMConfig, init_lstm_params
+
+    config = LSTMConfig(layers=1, window=3, hidden=8)
+    ckpt = save_checkpoint(tmp_path / "lstm.ckpt", config, init_lstm_params(config, jax.random.PRNGKey(0)))
+    code = main(["rig", "--virtual", "--controller", "hybrid", "--checkpoint", str(ckpt), "--w", "0.5",
+                 "--ticks", "12", "--log", str(tmp_path / "hyb"), "--no-fsync"])
+    summary = _summary(capsys)
+    assert code == 0 and summary["controller_traces"] == 1
+    meta, records = read_log(tmp_path / "hyb")
+    assert meta["policy"]["controller"] == "hybrid" and meta["policy"]["w"] == 0.5
+    assert meta["policy"]["lstm_config"]["hidden"] == 8
+    for r in records[1:]:
+        parts = r["controllers"]
+        blend = 0.5 * np.asarray(parts["kinematics"]) + 0.5 * np.asarray(parts["lstm"])
+        np.testing.assert_allclose(r["proposed_action"], np.clip(blend, -1, 1), atol=1e-5)
+
+
+def test_rig_missing_checkpoint_is_a_user_error(fast_plant, tmp_path, capsys):
+    code = main(["rig", "--virtual", "--controller", "lstm", "--checkpoint", str(tmp_path / "nope"),
+                 "--ticks", "3", "--log", str(tmp_path / "x")])
+    assert code == 2 and "cannot read checkpoint" in capsys.readouterr().err

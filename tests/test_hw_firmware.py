@@ -21,6 +21,9 @@ from hw_bridge.virtual import SimulatedValveBoard
 FIRMWARE = Path(__file__).resolve().parents[1] / "hw_bridge" / "firmware"
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
+# CI sets HW_BRIDGE_REQUIRE_CC=1 so that a missing compiler fails instead of skipping.
+if CC is None and os.environ.get("HW_BRIDGE_REQUIRE_CC") == "1":
+    raise RuntimeError("HW_BRIDGE_REQUIRE_CC=1 but no C compiler (cc/gcc) on PATH or in $CC")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on PATH")
 
 

@@ -355,3 +355,19 @@ def test_client_sees_reset_reply_as_reset_error():
     with pytest.raises(NDIResetError, match="RESET"):
         client.read_frame("TX")
     assert not client.tracking
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.binary(max_size=120), min_size=1, max_size=3), st.sampled_from(["TX", "BX"]))
+def test_fuzz_client_read_frame_on_random_device_bytes(replies, mode):
+    """Whatever a (broken) device sends, the client raises only NDIProtocolError, within its time-out."""
+    clock, device, port, client = _sim()
+    client.start([make_rom(3)])
+    chunks = iter(replies)
+    device.receive = lambda data, now, baud: [(0.001, next(chunks, b""), 115200)]
+    t0 = clock.now()
+    try:
+        client.read_frame(mode)
+    except NDIProtocolError:
+        pass
+    assert clock.now() - t0 <= 3 * client.timeout_s + 0.05  # bounded: no hang

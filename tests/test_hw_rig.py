@@ -66,10 +66,11 @@ def test_nominal_run_tracks_logs_and_vents(tmp_path):
     np.testing.assert_allclose(rig.true_calibration.to_robot(r["raw_mm"]), r["position_mm"], atol=1e-9)
 
 
-def test_fault_injection_every_fault_detected_and_handled(tmp_path):
+@pytest.mark.parametrize("mode", ["TX", "BX"])
+def test_fault_injection_every_fault_detected_and_handled(tmp_path, mode):
     kinds = tuple(sorted(set(TRACKER_FAULTS) | set(VALVE_FAULTS)))
     rig, tracker, valves = make_rig(fault_rate=0.15, kinds=kinds, seed=3)
-    result = run(rig, tracker, valves, tmp_path, ticks=120)
+    result = run(rig, tracker, valves, tmp_path, ticks=120, config=RigConfig(max_delta=2.0, tracker_mode=mode))
     injected = dict(rig.faults.counts)
     assert sum(injected.values()) >= 20
     _, records = read_log(tmp_path / "log")

@@ -162,3 +162,18 @@ def test_client_rejects_ack_for_another_sequence_number():
         client.set_pressures([0.0, 0.0, 0.0, 0.0])
     board.receive = real_receive
     assert client.set_pressures([0.0, 0.1, 0.0, 0.0]).applied_mbar == (0, 100, 0, 0)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.binary(max_size=40), min_size=1, max_size=4))
+def test_fuzz_client_on_random_board_bytes(replies):
+    """Whatever a (broken) board sends, the client raises only ValveProtocolError, within its time-outs."""
+    clock, board, port, client = _board()
+    chunks = iter(replies)
+    board.receive = lambda data, now, baud: [(0.0, next(chunks, b""), 115200)]
+    t0 = clock.now()
+    try:
+        client.set_pressures([0.1, 0.0, 0.0, 0.0])
+    except ValveProtocolError:
+        pass
+    assert clock.now() - t0 <= (1 + client.retries) * client.timeout_s + 0.01

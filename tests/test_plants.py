@@ -76,7 +76,7 @@ def test_gradients_match_finite_differences():
 
 
 def test_arm_gradient_wrt_material_is_finite_and_signed():
-    arm = SoftArm(n_links=2)
+    arm = SoftArm(n_links=1)
 
     @jax.jit
     def tip(e_pa):

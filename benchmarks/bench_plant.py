@@ -1,0 +1,82 @@
+"""Plant-only throughput (issue 2 item 8): open-loop rollouts of the four-chamber PRB robot (JSON).
+
+256 alpha/beta variants (the seven named robots plus beta-like variants from a seed) x 400 control steps,
+vmapped over the population inside one jitted ``lax.scan``, against one variant x 400 steps (the baseline
+in the same run). Variant-steps/s are the median of ``--repeats`` runs with ``block_until_ready``;
+compilation is timed apart (ahead-of-time ``lower().compile()``).
+
+    .venv/bin/python benchmarks/bench_plant.py [--variants 256] [--steps 400] [--repeats 5] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+
+
+def population(n: int):
+    """The seven named robots, then beta-like variants, ``n`` in all."""
+    import jaxsoft
+
+    named = jaxsoft.named_robots(jaxsoft.ROBOT_NAMES)
+    if n <= len(jaxsoft.ROBOT_NAMES):
+        return jax.tree_util.tree_map(lambda x: x[:n], named)
+    extra = jaxsoft.sample_variants(jax.random.PRNGKey(7), n - len(jaxsoft.ROBOT_NAMES))
+    return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), named, extra)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", type=int, default=256)
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--period", type=float, default=0.3, help="control period (s)")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+
+    import jaxsoft
+    from jaxsoft._bench import environment, peak_rss_mb, time_compiled
+
+    plant = jaxsoft.FourChamberRobot(period_s=args.period)
+    key_a, key_r = jax.random.split(jax.random.PRNGKey(0))
+    actions = jaxsoft.random_smooth_actions(key_a, args.steps, plant.act_dim)
+
+    def rollout_population(params, actions, keys):
+        return jax.vmap(lambda p, k: jaxsoft.rollout(plant, p, actions, k))(params, keys)
+
+    results = {}
+    for label, n in (("population", args.variants), ("single", 1)):
+        params = population(n)
+        keys = jax.random.split(key_r, n)
+        timing, obs = time_compiled(rollout_population, params, actions, keys, repeats=args.repeats)
+        assert obs.shape == (n, args.steps, plant.obs_dim) and bool(jnp.all(jnp.isfinite(obs)))
+        results[label] = {
+            "variants": n,
+            "steps": args.steps,
+            "variant_steps_per_s": round(n * args.steps / timing.median_s, 1),
+            "ms_per_control_step": round(timing.median_s / args.steps * 1e3, 4),
+            **timing.as_dict(),
+        }
+    out = {
+        "benchmark": "plant_rollout",
+        "plant": f"FourChamberRobot(period_s={args.period}, n_links={plant.n_links}, n_substeps={plant.n_substeps})",
+        **{k: v for k, v in results.items()},
+        "speedup_population_vs_single": round(
+            results["population"]["variant_steps_per_s"] / results["single"]["variant_steps_per_s"], 2
+        ),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+        **environment(),
+    }
+    text = json.dumps(out, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()

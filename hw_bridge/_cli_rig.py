@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--valve-port", help="serial port of the valve board (real rig)")
     g.add_argument("--rom", action="append", default=[], help="tool definition .rom file (repeatable)")
     g.add_argument("--tracker-mode", choices=("TX", "BX"), default="TX", help="tracking reply format")
+    g.add_argument("--no-tracker-reset", action="store_true",
+                   help="skip the serial break before INIT (for a pty, or a tracker known to be at 9600 baud)")
     g.add_argument("--realtime", action="store_true", help="virtual rig in real time instead of accelerated")
     g = parser.add_argument_group("run")
     g.add_argument("--mode", choices=("track", "collect"), default="track",
@@ -90,7 +92,8 @@ def _config(args: argparse.Namespace) -> SessionConfig:
         log_dir=args.log_dir, seed=args.seed, realtime=args.realtime, calibrate=args.calibrate,
         calibration_file=args.calibration_file, hold_ticks=args.hold_ticks, max_missed_acks=args.max_missed_acks,
         max_delta=args.max_delta, collect_max_delta=args.collect_max_delta, tracker_mode=args.tracker_mode,
-        tracker_port=args.tracker_port, valve_port=args.valve_port, roms=tuple(args.rom), fsync=not args.no_fsync,
+        tracker_port=args.tracker_port, valve_port=args.valve_port, roms=tuple(args.rom), tracker_reset=not args.no_tracker_reset,
+        fsync=not args.no_fsync,
     )
 
 

@@ -64,6 +64,7 @@ class SessionConfig:
     tracker_port: str | None = None
     valve_port: str | None = None
     roms: tuple[str, ...] = ()
+    tracker_reset: bool = True  # serial break before INIT (False: a pty or a tracker already at 9600)
     fsync: bool = True
 
 
@@ -227,6 +228,22 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
         desc["collect_max_delta"] = cfg.collect_max_delta
 
     rig = None
+    ports: list = []  # real serial ports, closed at the end
+    try:
+        return _run_with_devices(cfg, plant=plant, params=params, host=host, desc=desc, policy=policy,
+                                 rig_config=rig_config, log_dir=log_dir, tracker_timeout=tracker_timeout,
+                                 valve_timeout=valve_timeout, on_tick=on_tick, ports=ports)
+    finally:
+        for port in ports:
+            port.close()
+
+
+def _run_with_devices(cfg: SessionConfig, *, plant, params, host, desc: dict, policy, rig_config: RigConfig,
+                      log_dir: str, tracker_timeout: float, valve_timeout: float, on_tick, ports: list) -> dict:
+    """Open the devices (virtual or serial; serial ports are appended to ``ports``), calibrate, warm
+    up the controller, run the loop, and summarise."""
+    period = rig_config.period_s
+    rig = None
     if cfg.virtual:
         from .virtual import VirtualRig
 
@@ -249,11 +266,14 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
             with open(path, "rb") as fh:
                 roms.append(fh.read())
         clock = RealClock()
-        tracker_serial = serial.Serial(cfg.tracker_port, 9600, timeout=tracker_timeout)
+        # The valve board first: opening its port resets the Arduino, which vents at boot.
         valve_serial = serial.Serial(cfg.valve_port, 115200, timeout=valve_timeout)
-        tracker = NDIClient(tracker_serial, timeout_s=tracker_timeout)
-        tracker.start(roms)
+        ports.append(valve_serial)
         valves = ValveBoardClient(valve_serial, timeout_s=valve_timeout)
+        tracker_serial = serial.Serial(cfg.tracker_port, 9600, timeout=tracker_timeout)
+        ports.append(tracker_serial)
+        tracker = NDIClient(tracker_serial, timeout_s=tracker_timeout)
+        tracker.start(roms, reset=cfg.tracker_reset)
 
     # calibration: a file, the routine, or (virtual rig only) the exact simulated transform
     if cfg.calibration_file:

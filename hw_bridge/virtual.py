@@ -465,6 +465,12 @@ class SimulatedPolaris:
         }
         self._next_handle = 1
 
+    @property
+    def true_calibration(self) -> PlaneCalibration:
+        """The exact tracker -> robot-plane calibration of this device's transform."""
+        r, t = self.rotation, self.offset_mm
+        return PlaneCalibration(tuple(t.tolist()), tuple(r[:, 0].tolist()), tuple(r[:, 1].tolist()))
+
     def tracker_position(self, now_s: float) -> np.ndarray:
         """The marker position (3,) mm in the tracker frame at ``now_s``."""
         xy = np.asarray(self.position_mm(now_s), float)
@@ -817,8 +823,7 @@ class VirtualRig:
     @property
     def true_calibration(self) -> PlaneCalibration:
         """The exact tracker -> robot-plane calibration of the simulated transform."""
-        r, t = self.polaris.rotation, self.polaris.offset_mm
-        return PlaneCalibration(tuple(t.tolist()), tuple(r[:, 0].tolist()), tuple(r[:, 1].tolist()))
+        return self.polaris.true_calibration
 
     def final_valve_state(self, settle_s: float = 0.0) -> dict:
         """The board's state after letting ``settle_s`` of clock pass (so its watchdog can act)."""

@@ -108,3 +108,36 @@ def test_rig_missing_checkpoint_is_a_user_error(fast_plant, tmp_path, capsys):
     code = main(["rig", "--virtual", "--controller", "lstm", "--checkpoint", str(tmp_path / "nope"),
                  "--ticks", "3", "--log", str(tmp_path / "x")])
     assert code == 2 and "cannot read checkpoint" in capsys.readouterr().err
+
+
+def test_real_rig_path_over_pty_pairs(tmp_path):
+    """The serial code path (pyserial on OS pseudo-terminals, real time) against the simulated devices."""
+    import jax
+
+    from hw_bridge import RealClock
+    from hw_bridge.session import SessionConfig, run_session
+    from hw_bridge.virtual import SimulatedPolaris, SimulatedValveBoard, VirtualRobot, make_rom, serve_pty
+
+    clock = RealClock()
+    robot = VirtualRobot(LinearTestPlant(), (jnp.array([30.0, 25.0]), jnp.zeros(2)), jax.random.PRNGKey(0),
+                         settle_s=0.02, now_s=clock.now())
+    polaris = SimulatedPolaris(robot.position, clock)
+    board = SimulatedValveBoard(robot, clock)
+    rom = tmp_path / "marker.rom"
+    rom.write_bytes(make_rom(0))
+    polaris.true_calibration.save(tmp_path / "cal.json")
+    tracker_path, stop_tracker = serve_pty(polaris, name="polaris")
+    valve_path, stop_valve = serve_pty(board, name="valves")
+    try:
+        summary = run_session(SessionConfig(
+            virtual=False, tracker_port=tracker_path, valve_port=valve_path, roms=(str(rom),),
+            calibration_file=str(tmp_path / "cal.json"), tracker_reset=False, ticks=8, rate_hz=10.0,
+            max_delta=2.0, log_dir=str(tmp_path / "pty"), fsync=False))
+    finally:
+        stop_tracker()
+        stop_valve()
+    assert summary["status"] == "completed", summary["reason"]
+    assert summary["records_logged"] == 8 and summary["host_vent_acknowledged"]
+    assert board.vented and board.set_frames == 8 and polaris.commands[-1] == "TSTOP:"
+    _, records = read_log(tmp_path / "pty")
+    assert all(r["ack_ok"] and r["position_mm"] is not None for r in records)

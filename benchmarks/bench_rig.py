@@ -167,6 +167,8 @@ def main(argv=None) -> int:
         "plant": args.plant,
         "controller_compile_s": compile_s,
         "controller_latency_baseline_outside_loop": baseline,
+        "controller_steps_per_s_baseline": 1e3 / baseline["p50_ms"],
+        "load_average_1min": os.getloadavg()[0],
         "rates": [slow, fast],
         "latency_ratio_in_loop_vs_baseline_p50": {
             f"{r['rate_hz']:g}Hz": r["controller_latency_in_loop"]["p50_ms"] / baseline["p50_ms"] for r in (slow, fast)

@@ -35,4 +35,6 @@ from .rig import RigResult as RigResult
 from .rig import RunLog as RunLog
 from .rig import TrackingPolicy as TrackingPolicy
 from .rig import run_rig as run_rig
+from .session import SessionConfig as SessionConfig
+from .session import run_session as run_session
 from .valve import ValveBoardClient as ValveBoardClient

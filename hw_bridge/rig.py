@@ -487,7 +487,11 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
                     handle = frame.tools[0].handle
                 tool = frame.tool(-1 if handle is None else handle)
                 record["frame_number"] = tool.frame_number
+                if tool.frame_number is not None:
+                    record["frame_time_s"] = tool.frame_number / 60.0  # the tracker's own 60 Hz clock
                 record["tool_status"] = tool.status
+                if tool.partially_out_of_volume:
+                    record["partially_out_of_volume"] = True  # still used: the position is valid
                 if tool.status != "VALID":
                     record["faults"].append("marker_missing")
                 elif tool.out_of_volume:

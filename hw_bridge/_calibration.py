@@ -90,7 +90,7 @@ class PlaneCalibration:
         try:
             return cls(tuple(data["origin_mm"]), tuple(data["x_axis"]), tuple(data["y_axis"]),
                        float(data.get("residual_mm", 0.0)))
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise CalibrationError(
                 f"calibration needs origin_mm, x_axis, y_axis (3 numbers each): {exc}"
             ) from None
@@ -104,8 +104,10 @@ class PlaneCalibration:
         try:
             with open(path, encoding="utf-8") as fh:
                 data = json.load(fh)
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CalibrationError(f"cannot read calibration file {os.fspath(path)!r}: {exc}") from None
+        if not isinstance(data, dict):
+            raise CalibrationError(f"calibration file {os.fspath(path)!r} must hold a JSON object")
         return cls.from_dict(data)
 
 

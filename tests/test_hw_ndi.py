@@ -371,3 +371,20 @@ def test_fuzz_client_read_frame_on_random_device_bytes(replies, mode):
     except NDIProtocolError:
         pass
     assert clock.now() - t0 <= 3 * client.timeout_s + 0.05  # bounded: no hang
+
+
+@_FUZZ
+@given(st.text(alphabet="0123456789ABCDEFabcdefXYZ +-\n", max_size=60))
+def test_fuzz_parse_phsr(text):
+    _only_protocol_errors(parse_phsr, text)
+
+
+@_FUZZ
+@given(st.binary(min_size=0, max_size=8))
+def test_fuzz_bx_header(raw):
+    from hw_bridge.ndi import bx_reply_length
+
+    try:
+        assert bx_reply_length(raw) >= 8
+    except NDIProtocolError:
+        pass

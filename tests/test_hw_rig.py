@@ -8,6 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import serial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hw_bridge import CollectPolicy, NDIClient, PlaneCalibration, RigConfig, RunLog, TrackingPolicy, run_rig
 from hw_bridge._calibration import calibration_from_poses, run_calibration
@@ -282,3 +284,18 @@ def test_pty_pair_speaks_the_same_bytes():
     finally:
         stop()
     assert device.commands[0] == "INIT:" and device.commands[-1] == "TSTOP:"
+
+
+_json = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.just(10**400)
+                     | st.text(max_size=5),
+                     lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=10), children,
+                                                                                           max_size=4), max_leaves=12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.dictionaries(st.sampled_from(["origin_mm", "x_axis", "y_axis", "residual_mm", "other"]), _json))
+def test_fuzz_calibration_from_dict_raises_only_calibration_error(data):
+    try:
+        PlaneCalibration.from_dict(data)
+    except CalibrationError:
+        pass

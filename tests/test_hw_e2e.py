@@ -62,3 +62,33 @@ def test_virtual_rig_tracking_error_matches_simulator(tmp_path):
     assert np.median(np.abs(rig_err - sim_err)) < 0.5
     # and the error itself is the simulator's order: the closed loop works through the bytes
     assert rig_err[10:].mean() < 3.0
+
+
+@pytest.mark.slow
+def test_virtual_rig_matches_batched_simulator_within_noise(tmp_path):
+    """The issue's check: the rig's tracking error on trajectory A equals the batched simulator's
+    (``jaxsoft._closed_loop.closed_loop_batch``, independent noise per run) within the run-to-run spread."""
+    closed_loop = pytest.importorskip("jaxsoft._closed_loop")
+    trajectories = pytest.importorskip("jaxsoft._trajectories")
+    from jaxsoft._kinematics import KinematicsController
+    from jaxsoft._pneumatic import FourChamberRobot
+    from jaxsoft._robots import named_robot
+
+    ticks, runs, rate = 120, 6, 3.3
+    plant, params = FourChamberRobot(period_s=1.0 / rate), named_robot("alpha1")
+    targets = trajectories.trajectory("A", ticks)
+    kin = KinematicsController()
+    sim = closed_loop.closed_loop_batch(plant, kin, params, kin.default_params(),
+                                        np.broadcast_to(targets, (runs, ticks, 2)),
+                                        jax.random.split(jax.random.PRNGKey(11), runs),
+                                        robot_axes=None, ctrl_axes=None, chunk=runs)
+    sim_err = np.linalg.norm(sim.positions[:, :-1] - targets[:-1], axis=-1).mean(axis=1)  # per run, mm
+
+    cfg = SessionConfig(virtual=True, robot="alpha1", ticks=ticks, rate_hz=rate, controller="kinematics",
+                        trajectory="A", seed=SEED, max_delta=2.0, log_dir=str(tmp_path / "rigA"), fsync=False)
+    summary = run_session(cfg, plant=plant, params=params)
+    assert summary["status"] == "completed"
+    _, records = read_log(tmp_path / "rigA")
+    rig_err = tracking_error(records).mean()
+    spread = sim_err.std(ddof=1)
+    assert abs(rig_err - sim_err.mean()) <= 4 * spread + 0.05, (rig_err, sim_err)

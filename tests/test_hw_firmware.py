@@ -86,3 +86,62 @@ def test_python_board_matches_firmware_byte_for_byte(firmware_test_binary, seed)
         py_line = f"{py_replies} | " + " ".join(str(v) for v in board.applied_mbar)
         assert py_line == c_line.strip(), f"t={t_ms} ms, input {data.hex()}"
     assert watchdog_vents >= 1  # the stream exercised the watchdog
+
+
+_ARDUINO_MOCK = r"""
+// Minimal host stand-ins for the Arduino API the sketch uses, to compile and run it on the host.
+#include <stdint.h>
+#include <stdio.h>
+#define OUTPUT 1
+static unsigned long mock_now = 0;
+static int mock_pwm[16];
+static void pinMode(uint8_t, uint8_t) {}
+static void analogWrite(uint8_t pin, int value) { mock_pwm[pin] = value; }
+static unsigned long millis(void) { return mock_now; }
+struct MockSerial {
+    const uint8_t *in = nullptr; int n = 0; int pos = 0; int written = 0;
+    void begin(unsigned long) {}
+    int available() { return n - pos; }
+    int read() { return pos < n ? in[pos++] : -1; }
+    void write(const uint8_t *, int len) { written += len; }
+};
+static MockSerial Serial;
+"""
+
+_SKETCH_MAIN = r"""
+#include <string.h>
+int main() {
+    setup();
+    if (mock_pwm[2] || mock_pwm[3] || mock_pwm[5] || mock_pwm[6]) return 10;   /* vented at boot */
+    static const uint8_t frame[] = {FRAME};
+    Serial.in = frame; Serial.n = sizeof(frame);
+    mock_now = 10; loop();
+    if (Serial.written != VS_ACK_LEN) return 11;                               /* acknowledged */
+    if (mock_pwm[2] != 255 || mock_pwm[5] != 127) return 12;                   /* 500 -> 255, 250 -> 127 */
+    mock_now = 10 + 3 * VS_DEFAULT_PERIOD_MS + 1; loop();
+    if (mock_pwm[2] || mock_pwm[5]) return 13;                                 /* watchdog vented */
+    printf("sketch OK\n");
+    return 0;
+}
+"""
+
+
+def test_arduino_sketch_compiles_and_runs_against_a_mock_core(tmp_path):
+    cxx = shutil.which("c++") or shutil.which("g++")
+    if cxx is None:
+        pytest.skip("no C++ compiler for the sketch")
+    frame = encode_command(CMD_SET, 1, (500, 0, 250, 0))  # chamber 0 -> pin 2, chamber 2 -> pin 5
+    (tmp_path / "Arduino.h").write_text(_ARDUINO_MOCK)
+    (tmp_path / "main.cpp").write_text(
+        '#include "Arduino.h"\n#include "valve_board.ino"\n'
+        + _SKETCH_MAIN.replace("FRAME", ", ".join(str(b) for b in frame)))
+    obj = tmp_path / "valve_safety.o"
+    subprocess.run([CC, "-std=c99", "-c", str(FIRMWARE / "valve_safety.c"), "-o", str(obj)], check=True, timeout=60)
+    exe = tmp_path / "sketch"
+    build = subprocess.run([cxx, "-std=c++11", "-Wall", "-Werror", "-Wno-unused-function",
+                            "-I", str(FIRMWARE), "-I", str(FIRMWARE / "valve_board"), "-I", str(tmp_path),
+                            str(tmp_path / "main.cpp"), str(obj), "-o", str(exe)],
+                           capture_output=True, text=True, timeout=60)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
+    assert run.returncode == 0 and run.stdout.strip() == "sketch OK", (run.returncode, run.stdout)

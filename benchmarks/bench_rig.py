@@ -130,6 +130,7 @@ def run_rate(rate_hz: float, ticks: int, host, plant_kind: str, tracker_mode: st
         "tick_lateness_jitter": _pct(late),
         "tick_busy_time": _pct(dur),
         "deadline_misses": summary["deadline_misses"],
+        "schedule_reanchors": summary["schedule_reanchors"],
         "controller_traces": summary.get("controller_traces"),
         "bare_loop_jitter_baseline": _bare_loop_jitter(rate_hz, min(ticks, 100)),
         "plant_compile_s": plant_compile_s,

@@ -105,6 +105,7 @@ class RigResult:
     controller_latency_s: list[float] = dataclasses.field(default_factory=list)
     lateness_s: list[float] = dataclasses.field(default_factory=list)
     deadline_misses: int = 0
+    schedule_reanchors: int = 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,7 +440,8 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
     handled = 0
     latencies: list[float] = []
     lateness: list[float] = []
-    misses = 0
+    misses = 0  # ticks that ended after their deadline (scheduled start + one period)
+    reanchors = 0  # ticks that started more than a period late (the schedule was shifted)
     status, reason = "completed", f"ran {ticks} ticks"
     ticks_run = 0
     pending_exc: BaseException | None = None
@@ -472,9 +474,9 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
             t_start = clock.now()
             late = t_start - t_sched
             if late > period:  # a whole period lost: re-anchor instead of bursting to catch up
-                misses += 1
+                reanchors += 1
                 t0 += late
-                t_sched, late = t_start, 0.0
+                t_sched = t_start
             lateness.append(late)
             ticks_run = tick + 1
             record = {"tick": tick, "t_s": t_start, "lateness_s": late, "faults": []}
@@ -603,11 +605,11 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
             finish_record()
         tracker.close()
         result = RigResult(status, reason, ticks_run, log.records if log else 0, faults, handled, final_mbar,
-                           vented, log.directory if log else None, latencies, lateness, misses)
+                           vented, log.directory if log else None, latencies, lateness, misses, reanchors)
         if log is not None:
             log.close({"status": status, "reason": reason, "ticks": ticks_run, "records": log.records,
                        "faults": faults, "faults_handled": handled, "final_valve_mbar": final_mbar,
-                       "vented": vented, "deadline_misses": misses})
+                       "vented": vented, "deadline_misses": misses, "schedule_reanchors": reanchors})
             result.records = log.records
     if pending_exc is not None:
         raise pending_exc

@@ -360,6 +360,7 @@ def summarise(result: RigResult, *, rig=None, host=None, datasets=(), period_s: 
         "controller_latency_ms": percentiles_ms(result.controller_latency_s),
         "tick_lateness_ms": percentiles_ms(result.lateness_s),
         "deadline_misses": result.deadline_misses,
+        "schedule_reanchors": result.schedule_reanchors,
         "log_dir": result.log_dir,
     }
     if host is not None:

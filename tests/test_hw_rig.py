@@ -299,3 +299,24 @@ def test_fuzz_calibration_from_dict_raises_only_calibration_error(data):
         PlaneCalibration.from_dict(data)
     except CalibrationError:
         pass
+
+
+def test_deadline_accounting_counts_an_overrun_once_and_reanchors(tmp_path):
+    rig, tracker, valves = make_rig()
+    period = RigConfig().period_s
+
+    def slow_at_tick_3(obs, target):
+        slow_at_tick_3.calls += 1
+        if slow_at_tick_3.calls == 4:
+            rig.clock.sleep(2.5 * period)  # the controller overruns into the tick after next
+        return inverse_controller(obs, target)
+
+    slow_at_tick_3.calls = 0
+    result = run(rig, tracker, valves, tmp_path, ticks=8, controller=slow_at_tick_3)
+    _, records = read_log(tmp_path / "log")
+    assert result.status == "completed"
+    assert result.deadline_misses == 1 and records[3]["deadline_missed"]
+    assert result.schedule_reanchors == 1
+    assert records[4]["lateness_s"] > period and records[5]["lateness_s"] == pytest.approx(0.0, abs=1e-9)
+    starts = [r["t_s"] for r in records[4:]]
+    np.testing.assert_allclose(np.diff(starts), period, atol=1e-9)  # the new schedule keeps the rate

@@ -17,7 +17,8 @@ import sys
 
 from jaxsoft.cli import CLIError
 
-from ._errors import HardwareError
+from jaxsoft._errors import JaxsoftError
+
 from .session import CONTROLLERS, DEFAULT_FAULT_KINDS, SessionConfig, run_session
 
 _ALL_KINDS = tuple(sorted(set(DEFAULT_FAULT_KINDS) | {"reset"}))
@@ -44,7 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="controller (lstm and hybrid need --checkpoint)")
     g.add_argument("--checkpoint", help="trained LSTM checkpoint")
     g.add_argument("--w", type=float, default=0.1, help="hybrid weight of the kinematics action (Eq. 5)")
-    g.add_argument("--trajectory", default="circle", help="target trajectory name (default circle)")
+    g.add_argument("--trajectory", default="circle",
+                   help="targets: circle (default), or the paper's A / B (jaxsoft._trajectories), --ticks targets")
     g.add_argument("--seed", type=int, default=0, help="seed (random actuation, virtual rig noise and faults)")
     g.add_argument("--log", dest="log_dir", help="log directory (default results/rig/<UTC time>)")
     g.add_argument("--collect-max-delta", type=float, default=0.1,
@@ -102,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = _config(args)
     try:
         summary = run_session(cfg)
-    except (ValueError, HardwareError, OSError) as exc:
+    except (ValueError, JaxsoftError, OSError) as exc:  # JaxsoftError covers HardwareError too
         raise CLIError(str(exc)) from None
     print(json.dumps(summary, indent=2))
     if summary["status"] != "completed":

@@ -75,20 +75,21 @@ def circle_trajectory(n_targets: int, radius_mm: float = 15.0, center_mm=(0.0, 0
 
 
 def make_targets(name: str, n_targets: int) -> np.ndarray:
-    """Targets (n_targets, 2) mm: "circle", or a trajectory the core library provides by that name.
+    """Targets (n_targets, 2) mm: "circle", or the paper's trajectories "A" / "B" from the core library.
 
     Raises:
         ValueError: an unknown trajectory name (the message lists the available ones).
     """
     if name == "circle":
         return circle_trajectory(n_targets)
-    try:  # the paper's trajectories A and B, when the core library provides them
-        from jaxsoft import _trajectories  # type: ignore[attr-defined]
+    try:
+        from jaxsoft import _trajectories
     except ImportError:
         _trajectories = None
-    if _trajectories is not None and hasattr(_trajectories, "trajectory"):
-        return np.asarray(_trajectories.trajectory(name, n_targets), float)
-    raise ValueError(f"unknown trajectory {name!r}; available: circle")
+    names = ("circle",) + (tuple(_trajectories.TRAJECTORY_NAMES) if _trajectories is not None else ())
+    if name not in names:
+        raise ValueError(f"unknown trajectory {name!r}; available: {', '.join(names)}")
+    return np.asarray(_trajectories.trajectory(name, n_targets), float)
 
 
 def _load_checkpoint(path: str):
@@ -201,6 +202,13 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
         raise ValueError(f"mode must be 'track' or 'collect', got {cfg.mode!r}")
     if cfg.ticks < 1:
         raise ValueError(f"ticks must be >= 1, got {cfg.ticks}")
+    if cfg.virtual and plant is None:
+        from jaxsoft._robots import ROBOT_NAMES
+
+        if cfg.robot not in ROBOT_NAMES:
+            from jaxsoft._errors import UnknownRobotError
+
+            raise UnknownRobotError(f"unknown robot {cfg.robot!r}; known robots: {', '.join(ROBOT_NAMES)}")
     tracker_timeout, valve_timeout = timeouts_for(period)
     log_dir = cfg.log_dir or os.path.join(
         "results", "rig", datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ"))

@@ -76,6 +76,7 @@ def test_rig_virtual_collect_mode_with_calibration_routine(fast_plant, tmp_path,
     (["--ticks", "5"], "--tracker-port"),
     (["--virtual", "--fault-kinds", "gremlins"], "unknown"),
     (["--virtual", "--trajectory", "zigzag", "--ticks", "3"], "unknown trajectory"),
+    (["--virtual", "--robot", "gamma9", "--ticks", "3"], "unknown robot"),
 ])
 def test_rig_user_errors_exit_2(fast_plant, tmp_path, capsys, argv, message):
     assert main(["rig", *argv, "--log", str(tmp_path / "x")]) == 2

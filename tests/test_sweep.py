@@ -1,0 +1,274 @@
+import dataclasses
+import errno
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxsoft._errors import ConfigError
+from jaxsoft._sweep import (
+    SweepConfig,
+    SweepDiskError,
+    SweepError,
+    _atomic_write,
+    build_population,
+    chunk_paths,
+    load_errors,
+    load_table,
+    parse_weights,
+    run_sweep,
+)
+from jaxsoft.cli import main
+
+from test_sweep_common import TINY_ARGS, tiny_config, tiny_sweep_dir
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return tiny_sweep_dir(tmp_path_factory)
+
+
+# --- --weights ---------------------------------------------------------------------------------------
+
+
+def test_parse_weights_forms():
+    w = parse_weights("0:1:21")
+    assert len(w) == 21 and w[0] == 0.0 and w[-1] == 1.0 and np.allclose(np.diff(w), 0.05)
+    assert parse_weights("0.1") == (0.1,)
+    assert parse_weights(" 0, 0.5,1 ") == (0.0, 0.5, 1.0)
+    assert parse_weights("0.5:0.5:1") == (0.5,)
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("0:1", "START:STOP:COUNT"),
+        ("0:1:0", "COUNT in START:STOP:COUNT must be >= 1"),
+        ("0:1:2.5", "must be a positive integer"),
+        ("1:0:3", "STOP must not be below START"),
+        ("0:2:3", "must lie in [0.0, 1.0]"),
+        ("-0.1", "must lie in [0.0, 1.0]"),
+        ("a,b", "START:STOP:COUNT"),
+        ("", "empty"),
+        ("0,0,1", "distinct"),
+        ("nan", "START:STOP:COUNT"),
+        ("0:1:1", "COUNT 1 needs START == STOP"),
+    ],
+)
+def test_parse_weights_malformed(text, needle):
+    with pytest.raises(ConfigError, match="--weights") as exc:
+        parse_weights(text)
+    assert needle in str(exc.value)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet="0123456789.:,-+eE naxb", max_size=12))
+def test_parse_weights_never_crashes(text):
+    try:
+        w = parse_weights(text)
+    except ConfigError:
+        return
+    assert len(w) >= 1 and all(0.0 <= x <= 1.0 for x in w) and len(set(w)) == len(w)
+
+
+def test_config_rejects_zero_variants_and_bad_fields():
+    with pytest.raises(ConfigError, match="no robots.*--variants"):
+        SweepConfig(variants=0)
+    with pytest.raises(ConfigError, match="'trials' must be an integer >= 1"):
+        SweepConfig(variants=1, trials=0)
+    with pytest.raises(ConfigError, match="'weights'.*controller 'lstm'"):
+        SweepConfig(variants=1, controller="lstm", weights=(0.5,))
+    with pytest.raises(ConfigError, match="no arms"):
+        SweepConfig(plant="arm", period_s=1.0)
+
+
+def test_config_hash_tracks_every_field_and_checkpoint_content():
+    base = tiny_config()
+    assert base.config_hash == SweepConfig.from_dict(json.loads(json.dumps(base.to_dict()))).config_hash
+    for change in (dict(weights=(0.0, 1.0)), dict(trials=3), dict(seed=4), dict(n_targets=9), dict(chunk_variants=3)):
+        assert dataclasses.replace(base, **change).config_hash != base.config_hash, change
+    a = dataclasses.replace(base, lstm={"checkpoint": "/a/lstm.msgpack", "sha256": "00"})
+    b = dataclasses.replace(base, lstm={"checkpoint": "/elsewhere/lstm.msgpack", "sha256": "00"})
+    c = dataclasses.replace(base, lstm={"checkpoint": "/a/lstm.msgpack", "sha256": "01"})
+    assert a.config_hash == b.config_hash != c.config_hash  # a moved checkpoint is the same sweep
+
+
+# --- the tidy table ----------------------------------------------------------------------------------
+
+
+def test_table_has_one_row_per_variant_w_trajectory_trial(tiny):
+    cfg = tiny_config()
+    table = load_table(tiny / "results.csv")
+    n_rows = 5 * 3 * 1 * 2
+    assert all(len(v) == n_rows for v in table.values())
+    assert list(table["name"][::6]) == ["alpha0", "beta3", "variant0", "variant1", "variant2"]
+    assert list(table["population"][::6]) == ["alpha", "beta", "variant", "variant", "variant"]
+    assert set(table["w"]) == {0.0, 0.5, 1.0} and set(table["trial"]) == {0.0, 1.0}
+    assert set(table["trajectory"]) == {"A"} and set(table["n_targets"]) == {8.0}
+    mean, std, mx = table["error_mean_pct"], table["error_std_pct"], table["error_max_pct"]
+    assert np.all(np.isfinite(mean)) and np.all(std >= 0) and np.all(mx >= mean) and np.all(mean > 0)
+    # parameter columns are the robots' parameters
+    pop = build_population(cfg)
+    gains = np.asarray(pop.params.chamber_gain)[:, 2]
+    assert np.allclose(table["chamber_gain_2"][::6], gains, rtol=1e-6)
+    # the chunk files hold the same rows, and the chunk arrays the same numbers
+    assert all(np.array_equal(load_table(tiny)[k], v) for k, v in table.items() if v.dtype.kind == "f")
+    manifest, errors = load_errors(tiny)
+    assert errors.shape == (5, 3, 1, 2, 3) and manifest["n_chunks"] == 3
+    assert np.allclose(errors[..., 0].ravel(), mean, rtol=1e-5)
+
+
+def test_errors_match_a_direct_closed_loop_run(tiny):
+    """Row (variant 3, w 0.5, trajectory A, trial 1) against closed_loop + the metrics module."""
+    from jaxsoft._closed_loop import closed_loop
+    from jaxsoft._metrics import step_errors_pct
+    from jaxsoft._sweep import build_controller, run_keys, sweep_targets, _plant
+
+    cfg = tiny_config()
+    pop = build_population(cfg)
+    controller, shared, make = build_controller(cfg)
+    robot = jax.tree_util.tree_map(lambda x: x[3], pop.params)
+    key = run_keys(jax.random.PRNGKey(cfg.seed), 3, 1, 2)[0, 1]
+    targets = sweep_targets(cfg)[0]
+    res = jax.jit(closed_loop, static_argnums=(0, 1))(_plant(cfg), controller, robot, make(shared, np.float32(0.5)),
+                                                    targets, key)
+    e = step_errors_pct(res.positions, targets)
+    _, errors = load_errors(tiny)
+    np.testing.assert_allclose(errors[3, 1, 0, 1], [e.mean(), e.std(), e.max()], rtol=2e-4)
+    # noise is shared across w (common random numbers) but not across trials
+    assert not np.allclose(errors[3, 1, 0, 0], errors[3, 1, 0, 1])
+
+
+def test_summary_best_w_agrees_with_the_table(tiny):
+    summary = json.loads((tiny / "summary.json").read_text())
+    table = load_table(tiny / "results.csv")
+    for g, s in summary["populations"].items():
+        sel = table["population"] == g
+        variants = np.unique(table["variant"][sel])
+        best = []
+        for v in variants:
+            rows = table["variant"] == v
+            by_w = {w: table["error_mean_pct"][rows & (table["w"] == w)].mean() for w in (0.0, 0.5, 1.0)}
+            best.append(min(by_w, key=by_w.get))
+        counts = {f"{w:g}": best.count(w) for w in (0.0, 0.5, 1.0)}
+        assert s["best_w_per_variant_counts"] == counts and s["n_variants"] == len(variants)
+    assert (tiny / "summary.png").stat().st_size > 5000
+
+
+# --- resume, refusal, disk errors --------------------------------------------------------------------
+
+
+def test_interrupted_sweep_resumes_from_finished_chunks(tiny, tmp_path):
+    cfg = tiny_config()
+    first = run_sweep(cfg, tmp_path, progress=False, max_chunks=1)
+    assert first.computed == [0] and first.summary is None and not (tmp_path / "results.csv").exists()
+    chunk0 = chunk_paths(tmp_path, 0)[1].read_bytes()
+    second = run_sweep(cfg, tmp_path, progress=False, plot=False)
+    assert second.resumed == [0] and second.computed == [1, 2] and second.summary is not None
+    assert chunk_paths(tmp_path, 0)[1].read_bytes() == chunk0  # untouched
+    _, a = load_errors(tmp_path)
+    _, b = load_errors(tiny)
+    np.testing.assert_array_equal(a, b)  # chunking into runs does not change a number
+    assert (tmp_path / "results.csv").read_text() == (tiny / "results.csv").read_text()
+
+
+def test_resume_with_another_configuration_is_refused_naming_the_difference(tiny):
+    before = sorted(p.name for p in (tiny / "chunks").iterdir())
+    other = dataclasses.replace(tiny_config(), weights=(0.0, 1.0), trials=3)
+    with pytest.raises(SweepError) as exc:
+        run_sweep(other, tiny, progress=False)
+    msg = str(exc.value)
+    assert "another configuration" in msg and "weights: on disk [0.0, 0.5, 1.0], requested [0.0, 1.0]" in msg
+    assert "trials: on disk 2, requested 3" in msg
+    assert sorted(p.name for p in (tiny / "chunks").iterdir()) == before
+
+
+def test_full_disk_mid_sweep_keeps_finished_chunks(tiny, tmp_path):
+    cfg = tiny_config()
+    calls = []
+
+    def failing_write(path, data):
+        calls.append(path.name)
+        if path.name == "chunk_00001.npz":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        _atomic_write(path, data)
+
+    with pytest.raises(SweepDiskError) as exc:
+        run_sweep(cfg, tmp_path, progress=False, _write=failing_write)
+    msg = str(exc.value)
+    assert "no space left on device while writing chunk 1" in msg and "1 finished chunk(s) are intact" in msg
+    assert exc.value.errno == errno.ENOSPC
+    _, npz0 = chunk_paths(tmp_path, 0)
+    _, ref = load_errors(tiny)
+    with np.load(npz0) as z:
+        np.testing.assert_array_equal(z["errors"], ref[:2])
+    assert not chunk_paths(tmp_path, 1)[1].exists() and not chunk_paths(tmp_path, 2)[0].exists()
+    assert not [p for p in tmp_path.rglob("*.tmp")]
+    resumed = run_sweep(cfg, tmp_path, progress=False, plot=False)
+    assert resumed.resumed == [0] and resumed.computed == [1, 2]
+    np.testing.assert_array_equal(load_errors(tmp_path)[1], ref)
+
+
+def test_atomic_write_leaves_nothing_behind_on_failure(tmp_path, monkeypatch):
+    target = tmp_path / "chunk.npz"
+    target.write_bytes(b"old")
+
+    def no_space(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", no_space)
+    with pytest.raises(OSError):
+        _atomic_write(target, b"new")
+    assert target.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["chunk.npz"]
+
+
+def test_unreadable_chunk_is_reported(tiny, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny, copy)
+    chunk_paths(copy, 1)[1].write_bytes(b"not an npz")
+    with pytest.raises(SweepError, match="chunk_00001.npz: unreadable chunk"):
+        run_sweep(tiny_config(), copy, progress=False)
+
+
+# --- the command line --------------------------------------------------------------------------------
+
+
+def test_cli_resumes_a_finished_sweep_without_recomputing(tiny, capsys):
+    assert main(["sweep", "--out", str(tiny), *TINY_ARGS]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["chunks_computed"] == 0 and report["chunks_resumed"] == 3 and report["finished"]
+    assert report["variants"] == 5 and set(report["best_w_by_population"]) == {"alpha", "beta", "variant"}
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--variants", "0"], "--variants must be an integer >= 1, got 0"),
+        (["--weights", "0:1"], "--weights takes START:STOP:COUNT"),
+        (["--weights", "0:1.5:4"], "--weights values must lie in [0.0, 1.0]"),
+        (["--robots", "gamma1", "--variants", "1"], "unknown robots ['gamma1']"),
+        (["--variants", "2", "--controller", "lstm", "--weights", "0.5"], "--weights applies to --controller hybrid"),
+        (["--plant", "arm", "--E-pa", "5e3:15e3:2"], "needs --E-pa and --nu"),
+        (["--plant", "arm", "--E-pa", "-1", "--nu", "0.5"], "--E-pa values must lie in (0.0, inf]"),
+        (["--variants", "2", "--checkpoint", "/nonexistent/lstm.msgpack"], "cannot read"),
+    ],
+)
+def test_cli_user_errors(tmp_path, capsys, extra, needle):
+    args = ["sweep", "--out", str(tmp_path / "o"), "--no-progress"]
+    if "--checkpoint" not in extra:
+        args += ["--random-init", "1-3-8"]
+    assert main(args + extra) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxsoft sweep: error: ") and needle in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_needs_the_lstm_weights(tmp_path, capsys):
+    assert main(["sweep", "--out", str(tmp_path / "o"), "--variants", "2"]) == 2
+    assert "--checkpoint FILE" in capsys.readouterr().err

@@ -59,19 +59,16 @@ def link_frames(
     """
     bends = bend_vectors(q, n_links, bend_dims)
     ez = jnp.array([0.0, 0.0, 1.0], dtype=q.dtype)
-
-    def body(carry, xs):
-        base, rot = carry
-        b, length = xs
-        rot = rot @ _rotation(b)
+    base = jnp.zeros(3, dtype=q.dtype)
+    rot = jnp.eye(3, dtype=q.dtype)
+    mids = []
+    # N is static and small: an unrolled loop is much cheaper than a scan on the CPU.
+    for i in range(n_links):
+        rot = rot @ _rotation(bends[i])
         axis = rot @ ez
-        mid = base + 0.5 * length * axis
-        end = base + length * axis
-        return (end, rot), mid
-
-    init = (jnp.zeros(3, dtype=q.dtype), jnp.eye(3, dtype=q.dtype))
-    (tip, rot), mids = jax.lax.scan(body, init, (bends, lengths))
-    return mids, tip, rot
+        mids.append(base + 0.5 * lengths[i] * axis)
+        base = base + lengths[i] * axis
+    return jnp.stack(mids), base, rot
 
 
 def _rate_map(n_links: int, bend_dims: int, dtype) -> Float[Array, "dof dof"]:
@@ -119,5 +116,31 @@ def chain_acceleration(
     mass_matrix = jac.T @ (m3[:, None] * jac) + rate.T @ (i_rot[:, None] * rate)
     grad_v = jax.grad(potential)(q)
     rhs = force - grad_v - damping * qd - damping_rate * (mass_matrix @ qd) - jac.T @ (m3 * bias)
-    chol = jax.scipy.linalg.cho_factor(mass_matrix, lower=True)
-    return jax.scipy.linalg.cho_solve(chol, rhs)
+    return spd_solve(mass_matrix, rhs)
+
+
+_UNROLL_MAX_DOF = 8
+
+
+def spd_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array, " n"]:
+    """Solve ``a x = b`` for a symmetric positive-definite ``a`` by Cholesky (never an inverse).
+
+    Small systems (n <= 8, every default plant) use an unrolled factorisation that XLA fuses into the
+    surrounding vector field; a LAPACK call per right-hand side costs more than the whole chain there.
+    """
+    n = a.shape[0]
+    if n > _UNROLL_MAX_DOF:
+        return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a, lower=True), b)
+    lower = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diag = a[j, j] - sum(lower[j][k] ** 2 for k in range(j))
+        lower[j][j] = jnp.sqrt(diag)
+        for i in range(j + 1, n):
+            lower[i][j] = (a[i, j] - sum(lower[i][k] * lower[j][k] for k in range(j))) / lower[j][j]
+    y = []
+    for i in range(n):
+        y.append((b[i] - sum(lower[i][k] * y[k] for k in range(i))) / lower[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(lower[k][i] * x[k] for k in range(i + 1, n))) / lower[i][i]
+    return jnp.stack(x)

@@ -95,11 +95,12 @@ def test_chain_converges_as_links_grow():
     actions = jnp.full((2, 1), 0.5)
     key = jax.random.PRNGKey(0)
     tips = {}
-    for n, sub in ((2, 20), (4, 20), (8, 80), (16, 300)):
+    for n, sub in ((1, 20), (2, 20), (4, 20), (8, 80)):
         arm = SoftArm(n_links=n, n_substeps=sub)
         tips[n] = float(jax.jit(lambda p: jaxsoft.rollout(arm, p, actions, key))(params)[-1, 0])
-    d1, d2, d3 = abs(tips[4] - tips[2]), abs(tips[8] - tips[4]), abs(tips[16] - tips[8])
+    d1, d2, d3 = abs(tips[2] - tips[1]), abs(tips[4] - tips[2]), abs(tips[8] - tips[4])
     assert d2 < d1 and d3 < d2, tips
+    assert d3 < 0.2 * d1, tips  # the refinements shrink: the chain converges to the continuum
 
 
 def test_linear_steady_state_matches_k_q_equals_tau():

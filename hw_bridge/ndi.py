@@ -434,6 +434,12 @@ def parse_phsr(text: str) -> list[tuple[int, int]]:
 # Client
 
 
+def _set_timeout(port, timeout_s: float) -> None:
+    """Set a port's read time-out only when it changes (on pyserial every set reconfigures the port)."""
+    if port.timeout != timeout_s:
+        port.timeout = timeout_s
+
+
 class SerialLike(Protocol):
     """The subset of ``serial.Serial`` the clients use (the virtual ports implement it too)."""
 
@@ -495,7 +501,7 @@ class NDIClient:
             NDITimeoutError: no complete reply within ``timeout_s``.
             NDIProtocolError: a malformed reply.
         """
-        self.port.timeout = self._timeout
+        _set_timeout(self.port, self._timeout)
         self.port.reset_input_buffer()
         self.port.write(frame_command(text))
         first = self.port.read(1)
@@ -523,7 +529,7 @@ class NDIClient:
         self.port.baudrate = 9600
         previous, self._timeout = self._timeout, self.startup_timeout_s
         try:
-            self.port.timeout = self._timeout
+            _set_timeout(self.port, self._timeout)
             self.port.reset_input_buffer()
             self.port.send_break(0.25)
             first = self.port.read(1)
@@ -617,7 +623,7 @@ class NDIClient:
             return parse_tx(self.command("TX:0801"))
         if mode != "BX":
             raise ValueError(f"mode must be 'TX' or 'BX', got {mode!r}")
-        self.port.timeout = self._timeout
+        _set_timeout(self.port, self._timeout)
         self.port.reset_input_buffer()
         self.port.write(frame_command("BX:0801"))
         head = self.port.read(2)

@@ -63,7 +63,7 @@ def _stream(seed: int) -> list[tuple[int, bytes]]:
     return events
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
 def test_python_board_matches_firmware_byte_for_byte(firmware_test_binary, seed):
     events = _stream(seed)
     lines = "".join(f"{t} {data.hex() if data else '-'}\n" for t, data in events)

@@ -6,7 +6,7 @@ apart. Baseline in the same run: the same host path around a trivial compiled fu
 floor). Throughput: the hybrid step vmapped over N robots inside one ``lax.scan`` over ticks, median
 of repeats with ``block_until_ready``; the baseline is N = 1.
 
-    PYTHONPATH=. .venv/bin/python benchmarks/bench_controller_step.py [--ticks 2000] [--sizes 1 64 1024]
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_controller_step.py [--ticks 2000] [--sizes 1 16 64]
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ class _Floor:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=2000)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--scan-ticks", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", default=None)

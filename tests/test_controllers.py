@@ -11,9 +11,9 @@ from jaxsoft._hybrid import HybridController, HybridParams
 from jaxsoft._kinematics import KinematicsController
 from jaxsoft._lstm import LSTMConfig, LSTMController, init_lstm_params
 
-from test_controllers_synthetic import circle_targets, closed_loop
+from test_controllers_synthetic import SMALL_LSTM, circle_targets, closed_loop, jitted
 
-SMALL = LSTMConfig(layers=2, window=3, hidden=8, dropout=0.1)
+SMALL = SMALL_LSTM
 
 
 @functools.lru_cache(maxsize=None)
@@ -34,16 +34,6 @@ def _hybrid(w=0.1, switch_step=None):
     return HybridController(lc, kc), HybridParams(lp, kp, w=w, switch_step=switch_step)
 
 
-_JIT: dict = {}
-
-
-def _jitted(ctrl):
-    """(init, step) jitted once per controller configuration, shared by the tests."""
-    if ctrl not in _JIT:
-        _JIT[ctrl] = (jax.jit(ctrl.init), jax.jit(ctrl.step))
-    return _JIT[ctrl]
-
-
 CONTROLLERS = {
     "lstm": _lstm,
     "kinematics-iterative": lambda: _kin("iterative"),
@@ -57,7 +47,7 @@ def test_interface_conformance_jit_and_shapes(name):
     ctrl, params = CONTROLLERS[name]()
     assert isinstance(ctrl, Controller)
     hash(ctrl)  # static configuration, closable by jit
-    init, step = _jitted(ctrl)
+    init, step = jitted(ctrl)
     state = init(params, jnp.zeros(2))
     state2, action = step(params, state, jnp.array([1.0, -2.0]), jnp.array([3.0, 4.0]))
     assert action.shape == (2,) and bool(jnp.all(jnp.abs(action) <= 1.0))
@@ -75,7 +65,7 @@ def test_vmap_over_state_matches_single(name):
     targets = jnp.array([[1.0, 1.0], [6.0, -2.0], [-9.0, 4.0]])
     states = jax.vmap(ctrl.init, in_axes=(None, 0))(params, obs0)
     _, actions = jax.vmap(ctrl.step, in_axes=(None, 0, 0, 0))(params, states, obs0, targets)
-    init, step = _jitted(ctrl)
+    init, step = jitted(ctrl)
     for i in range(3):
         _, a = step(params, init(params, obs0[i]), obs0[i], targets[i])
         np.testing.assert_allclose(actions[i], a, rtol=1e-5, atol=1e-6)
@@ -119,7 +109,7 @@ def test_switch_schedule_gives_kinematics_only_from_the_switch_step():
     params = HybridParams(lp, kp, w=0.1, switch_step=4)
     assert [float(hc.weight(params, jnp.asarray(t))) for t in (0, 3, 4, 10)] == pytest.approx([0.1, 0.1, 1.0, 1.0])
     state = hc.init(params, jnp.zeros(2))
-    step, k_step, l_step = _jitted(hc)[1], _jitted(kc)[1], _jitted(lc)[1]
+    step, k_step, l_step = jitted(hc)[1], jitted(kc)[1], jitted(lc)[1]
     for t in range(6):
         target = jnp.array([2.0 * t, -1.0 * t])
         _, a_k = k_step(kp, state.online, jnp.zeros(2), target)

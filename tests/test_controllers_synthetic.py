@@ -9,6 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsoft._lstm import LSTMConfig
+
+#: The LSTM configuration of the controller tests: tiny, so compiles stay short.
+SMALL_LSTM = LSTMConfig(layers=2, window=3, hidden=8, dropout=0.1)
+
 M_MM = np.array([[24.0, 6.0], [-4.0, 27.0]])  # mm per unit actuation; well conditioned, ~ half-side scale
 
 
@@ -44,3 +49,13 @@ def synthetic_run(T, seed=0, lag=0.6, noise_mm=0.25, max_delta=0.1):
     for t in range(T):
         x[t + 1] = x[t] + lag * (M_MM @ a[t] - x[t])
     return a, x + rng.normal(0, noise_mm, x.shape)
+
+
+_JIT: dict = {}
+
+
+def jitted(ctrl):
+    """``(jit(init), jit(step))`` once per controller configuration, shared by all controller tests."""
+    if ctrl not in _JIT:
+        _JIT[ctrl] = (jax.jit(ctrl.init), jax.jit(ctrl.step))
+    return _JIT[ctrl]

@@ -15,9 +15,9 @@ from jaxsoft._lstm import (
 )
 from jaxsoft._train import make_windows
 
-from test_controllers_synthetic import synthetic_run
+from test_controllers_synthetic import SMALL_LSTM, jitted, synthetic_run
 
-SMALL = LSTMConfig(layers=2, window=3, hidden=8, dropout=0.2)
+SMALL = SMALL_LSTM
 
 
 def test_features_rows_are_next_position_position_previous_action():
@@ -39,7 +39,7 @@ def test_controller_sees_exactly_the_training_windows():
         norm=Normalisation(jnp.array([1.0, -2.0]), jnp.array([10.0, 12.0]), jnp.zeros(2), jnp.full(2, 0.5))
     )
     win = make_windows(SMALL, positions, actions, params.norm)
-    step = jax.jit(ctrl.step)
+    step = jitted(ctrl)[1]
     net = _net(SMALL)
     pred_windows = jax.vmap(lambda x: net.apply(params.variables, x))(jnp.asarray(win.x))
     expected = np.clip(np.asarray(pred_windows) * 0.5, -1, 1)
@@ -75,7 +75,7 @@ def test_label_is_table1_name():
 
 
 def test_dropout_masks_rate_and_scale():
-    masks = jax.jit(dropout_masks, static_argnums=(2, 3))
+    masks = dropout_masks
     m = masks(jax.random.PRNGKey(0), 0.3, 64, LSTMConfig(layers=3, window=4, hidden=32))
     assert m.shape == (64, 2, 4, 32)
     assert abs(float(jnp.mean(m == 0)) - 0.3) < 0.02
@@ -84,9 +84,10 @@ def test_dropout_masks_rate_and_scale():
 
 
 def test_gradient_matches_finite_differences_and_is_finite():
-    net = _net(SMALL)
-    variables = init_lstm_params(SMALL, jax.random.PRNGKey(2)).variables
-    x = jax.random.normal(jax.random.PRNGKey(3), (SMALL.window, SMALL.features))
+    cfg = LSTMConfig(layers=2, window=2, hidden=4)
+    net = _net(cfg)
+    variables = init_lstm_params(cfg, jax.random.PRNGKey(2)).variables
+    x = jax.random.normal(jax.random.PRNGKey(3), (cfg.window, cfg.features))
 
     @jax.jit
     def f(v):

@@ -116,7 +116,7 @@ def run_rate(rate_hz: float, ticks: int, host, plant_kind: str, tracker_mode: st
     records = []
     cfg = SessionConfig(virtual=True, realtime=True, ticks=ticks, rate_hz=rate_hz, controller="kinematics",
                         tracker_mode=tracker_mode, log_dir=os.path.join(log_root, f"rate_{rate_hz:g}"),
-                        max_delta=2.0, fsync=True)
+                        max_delta=2.0, fsync="async")
     summary = run_session(cfg, plant=plant, params=params, host=host, on_tick=records.append)
     lat = [r["controller_latency_s"] for r in records if "controller_latency_s" in r]
     late = [r["lateness_s"] for r in records]

@@ -65,7 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"comma-separated subset of {','.join(_ALL_KINDS)}")
     g.add_argument("--unplug", choices=("tracker", "valve"), help="make a device disappear ...")
     g.add_argument("--unplug-at", type=int, default=10, help="... after this many requests (default 10)")
-    g.add_argument("--no-fsync", action="store_true", help="flush the log each tick without fsync")
+    g.add_argument("--fsync", choices=("async", "sync", "none"), default="async",
+                   help="log durability: fsync in a background thread after each tick (async, default), "
+                        "inside the tick (sync), or flush only (none)")
+    g.add_argument("--no-fsync", action="store_true", help="same as --fsync none")
 
 
 def _config(args: argparse.Namespace) -> SessionConfig:
@@ -95,7 +98,7 @@ def _config(args: argparse.Namespace) -> SessionConfig:
         calibration_file=args.calibration_file, hold_ticks=args.hold_ticks, max_missed_acks=args.max_missed_acks,
         max_delta=args.max_delta, collect_max_delta=args.collect_max_delta, tracker_mode=args.tracker_mode,
         tracker_port=args.tracker_port, valve_port=args.valve_port, roms=tuple(args.rom), tracker_reset=not args.no_tracker_reset,
-        fsync=not args.no_fsync,
+        fsync="none" if args.no_fsync else args.fsync,
     )
 
 

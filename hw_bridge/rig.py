@@ -11,7 +11,8 @@ Each tick (period ``1 / rate_hz`` s, scheduled at ``t0 + k * period``):
    limit the change per tick to ``max_delta``;
 4. send the chamber set-points and check the ACK (the applied pressures); ``max_missed_acks``
    ticks in a row without a valid ACK -> vent and stop (the firmware watchdog is the backstop);
-5. append one JSON record to ``ticks.jsonl``, flushed (and fsync'ed) before the next tick.
+5. append one JSON record to ``ticks.jsonl``, flushed before the next tick (fsync'ed by a
+   background thread; see :class:`RunLog`).
 
 Any serial error, unplugged device, Ctrl-C or exception vents every chamber before the loop returns
 or re-raises. ``metadata.json`` beside the log holds the configuration, versions and a summary.
@@ -25,6 +26,7 @@ import math
 import os
 import platform
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -63,7 +65,6 @@ class RigConfig:
         max_delta: the largest change of each action component per tick (rate limit), in [0, 2].
         tracker_mode: "TX" (text; safe on all firmware) or "BX" (binary).
         handle: the marker's port handle; None takes the first enabled handle.
-        fsync: fsync the log after every tick (power-cut safe); flush only if False.
     """
 
     rate_hz: float = 3.3
@@ -72,7 +73,6 @@ class RigConfig:
     max_delta: float = 0.5
     tracker_mode: str = "TX"
     handle: int | None = None
-    fsync: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0.1 <= self.rate_hz <= 200.0):
@@ -233,23 +233,56 @@ def _versions() -> dict[str, str]:
 class RunLog:
     """One run's log directory: ``ticks.jsonl`` (one record per tick) and ``metadata.json``.
 
-    Each record is written, flushed and (with ``fsync``) synced before the next tick, so a crash or
-    a power cut loses at most the tick in flight. ``metadata.json`` is replaced atomically.
+    Each record is written and flushed to the operating system before the next tick, so a crash of
+    the process loses at most the tick in flight. Durability against a power cut depends on ``fsync``:
+
+    * ``"async"`` (default): a background thread fsyncs right after each record, so the control tick
+      never waits for the disk (an fsync takes milliseconds, with tails of tens of ms); a power cut
+      loses at most the records written since the last completed fsync (normally the tick in flight);
+    * ``"sync"`` (or True): fsync inside the tick, before the next one;
+    * ``"none"`` (or False): flush only.
+
+    ``metadata.json`` is replaced atomically (temporary file, fsync, rename).
     """
 
-    def __init__(self, directory: str | os.PathLike, metadata: dict, *, fsync: bool = True):
+    def __init__(self, directory: str | os.PathLike, metadata: dict, *, fsync: bool | str = "async"):
+        modes = {True: "sync", False: "none", "sync": "sync", "async": "async", "none": "none"}
+        if fsync not in modes:
+            raise ValueError(f"fsync must be 'async', 'sync' or 'none', got {fsync!r}")
+        self.fsync = modes[fsync]
         self.directory = os.fspath(directory)
         os.makedirs(self.directory, exist_ok=True)
         self.ticks_path = os.path.join(self.directory, "ticks.jsonl")
         self.metadata_path = os.path.join(self.directory, "metadata.json")
-        self.fsync = fsync
         self.records = 0
+        self.synced_records = 0
         self.metadata = dict(metadata)
         self.metadata.setdefault("versions", _versions())
         self.metadata.setdefault("started_unix_s", time.time())
         self.metadata["status"] = "running"
+        self.metadata["log_fsync"] = self.fsync
         self.write_metadata()
         self._fh = open(self.ticks_path, "a", encoding="utf-8")
+        self._wake = threading.Event()
+        self._stop = False
+        self._syncer = None
+        if self.fsync == "async":
+            self._syncer = threading.Thread(target=self._sync_loop, name="hw_bridge-log-fsync", daemon=True)
+            self._syncer.start()
+
+    def _sync_loop(self) -> None:
+        fd = self._fh.fileno()
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            written = self.records
+            try:
+                os.fsync(fd)
+            except OSError:  # the file was closed under us at shutdown; close() syncs itself
+                return
+            self.synced_records = written
+            if self._stop:
+                return
 
     def write_metadata(self) -> None:
         tmp = self.metadata_path + ".tmp"
@@ -262,12 +295,23 @@ class RunLog:
     def append(self, record: dict) -> None:
         self._fh.write(json.dumps(_jsonable(record), allow_nan=False) + "\n")
         self._fh.flush()
-        if self.fsync:
-            os.fsync(self._fh.fileno())
         self.records += 1
+        if self.fsync == "sync":
+            os.fsync(self._fh.fileno())
+            self.synced_records = self.records
+        elif self.fsync == "async":
+            self._wake.set()
 
     def close(self, summary: dict) -> None:
+        if self._syncer is not None:
+            self._stop = True
+            self._wake.set()
+            self._syncer.join(timeout=5.0)
         if not self._fh.closed:
+            self._fh.flush()
+            if self.fsync != "none":
+                os.fsync(self._fh.fileno())
+                self.synced_records = self.records
             self._fh.close()
         self.metadata.update(summary)
         self.metadata["finished_unix_s"] = time.time()

@@ -65,7 +65,7 @@ class SessionConfig:
     valve_port: str | None = None
     roms: tuple[str, ...] = ()
     tracker_reset: bool = True  # serial break before INIT (False: a pty or a tracker already at 9600)
-    fsync: bool = True
+    fsync: bool | str = "async"  # "async", "sync" or "none" (True = "sync", False = "none")
 
 
 def circle_trajectory(n_targets: int, radius_mm: float = 15.0, center_mm=(0.0, 0.0)) -> np.ndarray:
@@ -197,7 +197,7 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
     """
     period = 1.0 / cfg.rate_hz
     rig_config = RigConfig(rate_hz=cfg.rate_hz, hold_ticks=cfg.hold_ticks, max_missed_acks=cfg.max_missed_acks,
-                           max_delta=cfg.max_delta, tracker_mode=cfg.tracker_mode, fsync=cfg.fsync)
+                           max_delta=cfg.max_delta, tracker_mode=cfg.tracker_mode)
     if cfg.mode not in ("track", "collect"):
         raise ValueError(f"mode must be 'track' or 'collect', got {cfg.mode!r}")
     if cfg.ticks < 1:

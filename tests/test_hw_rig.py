@@ -320,3 +320,17 @@ def test_deadline_accounting_counts_an_overrun_once_and_reanchors(tmp_path):
     assert records[4]["lateness_s"] > period and records[5]["lateness_s"] == pytest.approx(0.0, abs=1e-9)
     starts = [r["t_s"] for r in records[4:]]
     np.testing.assert_allclose(np.diff(starts), period, atol=1e-9)  # the new schedule keeps the rate
+
+
+@pytest.mark.parametrize("mode", ["async", "sync", "none"])
+def test_run_log_durability_modes(tmp_path, mode):
+    log = RunLog(tmp_path, {"x": 1}, fsync=mode)
+    for tick in range(25):
+        log.append({"tick": tick})
+    log.close({"status": "completed"})
+    meta, records = read_log(tmp_path)
+    assert [r["tick"] for r in records] == list(range(25))
+    assert meta["log_fsync"] == mode
+    assert log.synced_records == (0 if mode == "none" else 25)
+    with pytest.raises(ValueError, match="fsync must be"):
+        RunLog(tmp_path / "other", {}, fsync="sometimes")

@@ -1,0 +1,858 @@
+"""``jaxsoft reproduce``: the paper's experiments on the simulated robots, stage by stage, cached.
+
+Stages (each writes ``OUT/stages/<name>.json``; a stage whose cache exists for the same configuration is
+loaded instead of recomputed, so a second or an interrupted run picks up where it stopped):
+
+1. ``collect``   20000 random-actuation samples from alpha0 at 0.3 s (section V-A).
+2. ``train``     the LSTM (default 4-10-128-0.1) on them; checkpoint in ``OUT/cache/lstm.msgpack``.
+3. ``fig5b``     one actuation sequence on alpha0, alpha*, beta*: mean tip distances (Fig. 5B).
+4. ``table1``    the five Table 1 LSTM configurations.
+5. ``table2``    alpha0-LSTM, alpha*-LSTM, alpha*-Hybrid, beta*-LSTM, beta*-Hybrid on A and B (beta3 also
+                 at w = 0.5). This stage runs *every* closed loop at 0.3 s in one vmapped batch: the Table 2
+                 runs, Table 3's 300 / 500 target runs and Table 4's switch runs (target sequences are
+                 padded to the longest one, so one compiled function serves them all; the closed loop is
+                 causal, so ticks after a run's last target do not change its error).
+6. ``table3``    alpha* / beta* hybrid at 0.25 s (4 Hz) and 0.4 s (2.5 Hz) with 400 targets (one batch per
+                 period), and with 300 / 500 targets at 0.3 s (from stage 5).
+7. ``table4``    alpha1, trajectory B, hybrid then w = 1 from step 100 / 200 / 300 / 350 (from stage 5).
+8. ``sim_study`` hybrid vs CC on the 25 (E, nu) arms (``jaxsoft._sim_study.run_sim_study``, if installed).
+
+The LSTM rows of Table 2 are the hybrid with ``w = 0`` (its action then equals the LSTM's exactly), so one
+compiled closed loop serves both controllers. The hybrid uses ``w = 0.1`` on every robot but beta3, where
+the paper raised it to 0.5; ``beta*-Hybrid`` follows the paper (beta3 at 0.5) and
+``beta*-Hybrid (w=0.1)`` keeps 0.1 on beta3 as well. Trials differ in the plant's noise keys; the same
+robot and trial get the same key under every controller (common random numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import inspect
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ._errors import ConfigError
+
+__all__ = ["ReproduceConfig", "reproduce", "STAGES", "PAPER"]
+
+STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study")
+
+ALPHAS = ("alpha1", "alpha2", "alpha3")
+BETAS = ("beta1", "beta2", "beta3")
+SWITCH_STEPS = (100, 200, 300, 350)
+BETA3_W = 0.5
+
+#: The paper's figures (percent of the working space; Fig. 5B in mm).
+PAPER = {
+    "table1": {"4-10-128-0.1": 1.84, "2-10-128-0.1": 2.16, "4-6-128-0.1": 2.75, "4-10-64-0.1": 2.98,
+               "4-10-128-0.3": 3.20},
+    "table2": {
+        "alpha0-LSTM": {"A": (3.4, 2.7), "B": (3.3, 1.8)},
+        "alpha*-LSTM": {"A": (4.3, 4.0), "B": (4.5, 3.2)},
+        "alpha*-Hybrid": {"A": (3.3, 2.9), "B": (3.4, 2.5)},
+        "beta*-LSTM": {"A": (6.8, 5.9), "B": (8.1, 6.1)},
+        "beta*-Hybrid": {"A": (4.3, 4.1), "B": (4.9, 3.6)},
+    },
+    "table3": {
+        "alpha*-4Hz": {"A": (3.0, 2.1), "B": (3.5, 2.1)},
+        "alpha*-2.5Hz": {"A": (3.3, 2.8), "B": (3.8, 2.9)},
+        "alpha*-300 steps": {"A": (4.2, 3.7), "B": (4.1, 2.2)},
+        "alpha*-500 steps": {"A": (2.6, 2.3), "B": (3.7, 2.9)},
+        "beta*-4Hz": {"A": (4.4, 4.0), "B": (5.0, 3.2)},
+        "beta*-2.5Hz": {"A": (4.5, 4.1), "B": (5.1, 4.0)},
+        "beta*-300 steps": {"A": (4.9, 3.9), "B": (6.2, 4.8)},
+        "beta*-500 steps": {"A": (3.8, 3.7), "B": (6.2, 5.2)},
+    },
+    "table4": {"100": (8.7, 7.5), "200": (6.1, 5.6), "300": (5.1, 3.9), "350": (3.9, 2.5)},
+    "table4_hybrid_alpha1": 4.1,
+    "sim_study": {"Hybrid": (2.8, 3.4), "CC": (3.0, 3.9)},
+    "fig5b": {"alpha_vs_alpha0_mm": 1.52, "beta_vs_alpha0_mm": 5.21},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class ReproduceConfig:
+    """Everything that fixes the numbers of a run (hashed into every stage's cache key).
+
+    Attributes:
+        quick: the reduced smoke version (fewer samples, a small LSTM, fewer trials).
+        seed: master seed; every stage derives its keys from it.
+        n_samples: samples collected from alpha0.
+        period_s: control period of data collection and of Tables 2 and 4 (s).
+        lstm: LSTM configuration as ``layers-window-hidden-dropout`` (Table 1's label).
+        max_epochs, patience: LSTM training budget (Adam 1e-3, batch 64 as the authors' sister code).
+        table1_configs: labels of the Table 1 configurations.
+        table1_max_epochs: training budget of each Table 1 configuration.
+        table1_samples: samples (from the start of the collected run) Table 1 trains on.
+        trials: trials per robot and configuration.
+        n_targets: targets of trajectories A and B (Table 2).
+        table3_periods_s: control periods of Table 3 with their labels.
+        table3_targets: target counts of Table 3 at ``period_s``.
+        calib_workspace_samples, calib_compare_steps: Fig. 5B protocol.
+        chunk: most runs per compiled closed-loop call.
+    """
+
+    quick: bool = False
+    seed: int = 0
+    n_samples: int = 20000
+    period_s: float = 0.3
+    lstm: str = "4-10-128-0.1"
+    max_epochs: int = 8
+    patience: int = 5
+    table1_configs: tuple = ("4-10-128-0.1", "2-10-128-0.1", "4-6-128-0.1", "4-10-64-0.1", "4-10-128-0.3")
+    table1_max_epochs: int = 3
+    table1_samples: int = 20000
+    trials: int = 3
+    n_targets: int = 400
+    table3_periods_s: tuple = (("4Hz", 0.25), ("2.5Hz", 0.4))
+    table3_targets: tuple = (300, 500)
+    calib_workspace_samples: int = 20000
+    calib_compare_steps: int = 1000
+    chunk: int = 64
+
+    @classmethod
+    def full(cls, **overrides) -> "ReproduceConfig":
+        return cls(**overrides)
+
+    @classmethod
+    def quick_config(cls, **overrides) -> "ReproduceConfig":
+        base = dict(
+            quick=True, n_samples=1200, lstm="1-10-32-0.1", max_epochs=3,
+            # One shape, five dropout rates: trained together in one vmapped group (one compilation).
+            table1_configs=("1-10-16-0.1", "1-10-16-0", "1-10-16-0.2", "1-10-16-0.3", "1-10-16-0.5"),
+            table1_max_epochs=1, table1_samples=1200, trials=1, calib_workspace_samples=2000,
+            calib_compare_steps=300,
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    def hash(self) -> str:
+        return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def lstm_config_from_label(label: str):
+    """``LSTMConfig`` from ``layers-window-hidden-dropout`` (e.g. ``4-10-128-0.1``)."""
+    from ._lstm import LSTMConfig
+
+    parts = str(label).split("-")
+    if len(parts) != 4:
+        raise ConfigError(f"LSTM label must be layers-window-hidden-dropout (e.g. 4-10-128-0.1), got {label!r}")
+    try:
+        return LSTMConfig(layers=int(parts[0]), window=int(parts[1]), hidden=int(parts[2]), dropout=float(parts[3]))
+    except ValueError as exc:
+        raise ConfigError(f"LSTM label {label!r}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------------------------------
+# stage machinery
+
+
+class _Run:
+    """Per-run context: output folders, config, logger, cached intermediate objects."""
+
+    def __init__(self, out: Path, config: ReproduceConfig, log: Callable[[str], None]):
+        self.out = out
+        self.config = config
+        self.log = log
+        self.stage_dir = out / "stages"
+        self.cache_dir = out / "cache"
+        self.fig_dir = out
+        for d in (self.stage_dir, self.cache_dir):
+            d.mkdir(parents=True, exist_ok=True)
+        self.objects: dict[str, Any] = {}
+
+    def stage_path(self, name: str) -> Path:
+        return self.stage_dir / f"{name}.json"
+
+    def load_stage(self, name: str) -> dict | None:
+        p = self.stage_path(name)
+        if not p.is_file():
+            return None
+        try:
+            data = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+        if data.get("config_hash") != self.config.hash():
+            return None
+        return data
+
+    def save_stage(self, name: str, result: dict, wall_s: float) -> None:
+        data = {"stage": name, "config_hash": self.config.hash(), "wall_s": wall_s, "result": result}
+        tmp = self.stage_path(name).with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(data, indent=1, default=_json_default))
+        os.replace(tmp, self.stage_path(name))
+
+    def save_arrays(self, name: str, **arrays) -> None:
+        path = self.cache_dir / f"{name}.npz"
+        tmp = self.cache_dir / f"{name}.tmp.npz"
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+
+    def load_arrays(self, name: str) -> dict:
+        with np.load(self.cache_dir / f"{name}.npz", allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x)}")
+
+
+def _ms(stats: dict) -> dict:
+    return {"mean": float(stats["mean"]), "std": float(stats["std"])}
+
+
+# ---------------------------------------------------------------------------------------------------
+# stages
+
+
+def _stage_collect(run: _Run) -> dict:
+    import jax
+
+    from ._collect import collect_to_file
+    from ._pneumatic import FourChamberRobot
+    from ._robots import named_robot
+
+    c = run.config
+    path = run.cache_dir / "alpha0_dataset.npz"
+    meta = collect_to_file(path, FourChamberRobot(period_s=c.period_s), named_robot("alpha0"), robot="alpha0",
+                           seed=c.seed, n_samples=c.n_samples)
+    del jax
+    return {"path": str(path.relative_to(run.out)), "metadata": meta}
+
+
+def _dataset(run: _Run):
+    if "dataset" not in run.objects:
+        from ._dataset import load_dataset
+
+        run.objects["dataset"] = load_dataset(run.cache_dir / "alpha0_dataset.npz", expected_dims=(2, 2))
+    return run.objects["dataset"]
+
+
+def _stage_train(run: _Run) -> dict:
+    from ._checkpoint import save_checkpoint
+    from ._train import TrainConfig, train_lstm
+
+    c = run.config
+    ds = _dataset(run)
+    cfg = lstm_config_from_label(c.lstm)
+    tc = TrainConfig(max_epochs=c.max_epochs, patience=c.patience, seed=c.seed)
+    res = train_lstm(cfg, ds.positions, ds.actions, tc, progress=True)
+    save_checkpoint(run.cache_dir / "lstm.msgpack", cfg, res.params, extra=res.summary())
+    s = res.summary()
+    s.pop("history", None)
+    return s
+
+
+def _lstm(run: _Run):
+    if "lstm" not in run.objects:
+        from ._checkpoint import load_checkpoint
+
+        cfg, params, _ = load_checkpoint(run.cache_dir / "lstm.msgpack", lstm_config_from_label(run.config.lstm))
+        run.objects["lstm"] = (cfg, params)
+    return run.objects["lstm"]
+
+
+def _stage_fig5b(run: _Run) -> dict:
+    from ._calibrate import CalibrationSpec, calibration_figures
+
+    c = run.config
+    spec = CalibrationSpec(workspace_samples=c.calib_workspace_samples, compare_steps=c.calib_compare_steps,
+                           period_s=c.period_s, seed=c.seed)
+    return calibration_figures(spec)
+
+
+def _stage_table1(run: _Run) -> dict:
+    from ._table1 import run_table1
+    from ._train import TEST_ERROR_DEFINITION, TrainConfig
+
+    c = run.config
+    ds = _dataset(run)
+    n = min(c.table1_samples, ds.n_samples)
+    configs = [lstm_config_from_label(label) for label in c.table1_configs]
+    tc = TrainConfig(max_epochs=c.table1_max_epochs, patience=c.patience, seed=c.seed)
+    positions, actions = ds.positions[: n + 1], ds.actions[:n]
+    results, timing = run_table1(positions, actions, tc, configs=configs, vmap=True, progress=True)
+    table = {}
+    for r in results:
+        e = _test_window_errors(r, positions, actions)
+        table[r.config.label] = {"mean": float(e.mean()), "std": float(e.std())}
+    details = {r.config.label: {k: v for k, v in r.summary().items() if k != "history"} for r in results}
+    return {"table": table, "details": details, "timing": timing, "n_samples": n,
+            "definition": TEST_ERROR_DEFINITION}
+
+
+@functools.lru_cache(maxsize=8)
+def _batched_lstm_action(cfg):
+    import jax
+
+    from ._lstm import lstm_action
+
+    return jax.jit(jax.vmap(lambda params, p, a: lstm_action(cfg, params, p, a), in_axes=(None, 0, 0)))
+
+
+def _test_window_errors(result, positions, actions) -> np.ndarray:
+    """Per test window, the Table 1 error (mean over the action's channels of |a_hat - a| / 2, %), so that
+    Table 1 gets a spread as well as the mean (the mean equals ``result.test_error_pct``)."""
+    import jax
+    import jax.numpy as jnp
+
+    from ._train import make_windows, split_bounds
+
+    cfg = result.config
+    norm = result.params.norm
+    win = make_windows(cfg, positions, actions, norm)
+    _, i_test = split_bounds(len(win.y), result.train_config.split)
+    W = cfg.window
+    t = np.arange(W, actions.shape[0])[i_test:]
+    pos_idx = t[:, None] - W + 1 + np.arange(W + 1)[None, :]  # p_{t-W+1} .. p_{t+1}
+    act_idx = t[:, None] - W + np.arange(W)[None, :]  # a_{t-W} .. a_{t-1}
+    fn = _batched_lstm_action(dataclasses.replace(cfg, dropout=0.0))
+    a_hat = np.clip(np.asarray(fn(result.params, jnp.asarray(positions[pos_idx], jnp.float32), jnp.asarray(actions[act_idx], jnp.float32))), -1, 1)
+    return 100.0 * np.abs(a_hat - np.asarray(actions)[t]).mean(axis=1) / 2.0
+
+
+# --- closed-loop batches -----------------------------------------------------------------------------
+
+
+def _controller(run: _Run):
+    from ._hybrid import HybridController
+    from ._kinematics import KinematicsController
+    from ._lstm import LSTMController
+
+    cfg, params = _lstm(run)
+    ctrl = HybridController(LSTMController(cfg), KinematicsController())
+    return ctrl, params, ctrl.online.default_params()
+
+
+def _run_batch(run: _Run, specs: list[dict], period_s: float, label: str) -> dict:
+    """Run the closed loops described by ``specs`` (dicts: robot, w, switch, traj, n_targets, trial) at one
+    control period, in one vmapped batch; returns arrays ``positions (N, T_max, 2)`` etc."""
+    import jax
+    import jax.numpy as jnp
+
+    from ._closed_loop import closed_loop_batch
+    from ._hybrid import NEVER, HybridParams
+    from ._pneumatic import FourChamberRobot
+    from ._robots import ROBOT_NAMES, named_robots
+    from ._trajectories import trajectory
+
+    ctrl, lstm_params, kin_params = _controller(run)
+    n = len(specs)
+    t_max = max(s["n_targets"] for s in specs)
+    targets = np.zeros((n, t_max, 2), np.float32)
+    for i, s in enumerate(specs):
+        tg = trajectory(s["traj"], s["n_targets"])
+        targets[i, : len(tg)] = tg
+        targets[i, len(tg):] = tg[-1]  # padding after the last target (ignored by the metrics)
+    robots = named_robots([s["robot"] for s in specs])
+    w = jnp.asarray([s["w"] for s in specs], jnp.float32)
+    switch = jnp.asarray([NEVER if s["switch"] is None else s["switch"] for s in specs], jnp.int32)
+    params = HybridParams.tree_unflatten(None, (lstm_params, kin_params, w, switch))
+    axes = HybridParams.tree_unflatten(None, (None, None, 0, 0))
+    base = jax.random.PRNGKey(run.config.seed)
+    keys = jnp.stack([
+        jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(base, 1000 + ROBOT_NAMES.index(s["robot"])),
+                                              s["trial"]), {"A": 0, "B": 1}[s["traj"]] * 1000 + s["n_targets"])
+        for s in specs
+    ])
+    n_chunks = max(1, math.ceil(n / run.config.chunk))
+    chunk = math.ceil(n / n_chunks)
+    t0 = time.perf_counter()
+
+    def progress(done, total):
+        run.log(f"    {label}: {done}/{total} runs ({t_max} ticks at {period_s:g} s) {time.perf_counter() - t0:.0f} s")
+
+    res = closed_loop_batch(FourChamberRobot(period_s=period_s), ctrl, robots, params, targets, keys,
+                            ctrl_axes=axes, chunk=chunk, progress=progress)
+    return {"positions": res.positions, "true_positions": res.true_positions, "actions": res.actions,
+            "targets": targets, "n_targets": np.asarray([s["n_targets"] for s in specs])}
+
+
+def _specs_table2(c: ReproduceConfig) -> list[dict]:
+    specs = []
+    for traj in ("A", "B"):
+        for trial in range(c.trials):
+            add = lambda robot, w, group, switch=None: specs.append(  # noqa: E731
+                dict(robot=robot, w=w, switch=switch, traj=traj, n_targets=c.n_targets, trial=trial, group=group))
+            add("alpha0", 0.0, "table2")
+            for r in ALPHAS + BETAS:
+                add(r, 0.0, "table2")
+                add(r, 0.1, "table2")
+            add("beta3", BETA3_W, "table2")
+            if traj == "B":
+                for sw in SWITCH_STEPS:
+                    add("alpha1", 0.1, "table4", sw)
+            for n_t in c.table3_targets:
+                for r in ALPHAS + BETAS:
+                    specs.append(dict(robot=r, w=BETA3_W if r == "beta3" else 0.1, switch=None, traj=traj,
+                                      n_targets=n_t, trial=trial, group="table3"))
+    return specs
+
+
+def _select(specs, **match) -> np.ndarray:
+    return np.asarray([i for i, s in enumerate(specs) if all(
+        (s[k] in v) if isinstance(v, (tuple, list, set)) else s[k] == v for k, v in match.items())], int)
+
+
+def _errors(arrays: dict, idx: np.ndarray) -> np.ndarray:
+    from ._metrics import step_errors_pct
+
+    out = []
+    for i in idx:
+        n_t = int(arrays["n_targets"][i])
+        out.append(step_errors_pct(arrays["positions"][i, :n_t], arrays["targets"][i, :n_t]))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _group_stats(arrays, specs, **match) -> dict:
+    from ._metrics import summarise
+
+    idx = _select(specs, **match)
+    if idx.size == 0:
+        raise RuntimeError(f"no runs match {match}")
+    return summarise(_errors(arrays, idx))
+
+
+def _hybrid_w(robot: str) -> float:
+    return BETA3_W if robot == "beta3" else 0.1
+
+
+def _stage_table2(run: _Run) -> dict:
+    c = run.config
+    specs = _specs_table2(c)
+    arrays = _run_batch(run, specs, c.period_s, "closed loops at the training period")
+    run.save_arrays("runs_period", **arrays)
+    (run.cache_dir / "runs_period_specs.json").write_text(json.dumps(specs))
+    t2 = {}
+    per_robot = {}
+    for traj in ("A", "B"):
+        sel = dict(traj=traj, group="table2", switch=None)
+        rows = {
+            "alpha0-LSTM": _group_stats(arrays, specs, robot="alpha0", w=0.0, **sel),
+            "alpha*-LSTM": _group_stats(arrays, specs, robot=ALPHAS, w=0.0, **sel),
+            "alpha*-Hybrid": _group_stats(arrays, specs, robot=ALPHAS, w=0.1, **sel),
+            "beta*-LSTM": _group_stats(arrays, specs, robot=BETAS, w=0.0, **sel),
+        }
+        from ._metrics import summarise
+
+        hyb_idx = np.concatenate([_select(specs, robot=r, w=_hybrid_w(r), **sel) for r in BETAS])
+        rows["beta*-Hybrid"] = summarise(_errors(arrays, hyb_idx))
+        rows["beta*-Hybrid (w=0.1)"] = _group_stats(arrays, specs, robot=BETAS, w=0.1, **sel)
+        for name, st in rows.items():
+            t2.setdefault(name, {})[traj] = st
+        for r in ("alpha0",) + ALPHAS + BETAS:
+            ws = [0.0] if r == "alpha0" else [0.0, 0.1] + ([BETA3_W] if r == "beta3" else [])
+            for w in ws:
+                key = f"{r}-{'LSTM' if w == 0 else f'Hybrid w={w:g}'}"
+                per_robot.setdefault(key, {})[traj] = _group_stats(arrays, specs, robot=r, w=w, **sel)
+    _plot_table2(run, specs, arrays)
+    diag = _kinematics_diagnostics(run, specs, arrays)
+    return {"table": {k: {t: _ms(v) for t, v in d.items()} for k, d in t2.items()}, "details": t2,
+            "per_robot": per_robot, "n_runs_in_batch": len(specs), "diagnostics": diag}
+
+
+def _kinematics_diagnostics(run, specs, arrays) -> dict:
+    """Measurements that explain the hybrid's effect: per robot, the LSTM's mean signed error (bias) and
+    how much the kinematics controller's blended action changes the LSTM's (mean |a_hybrid - a_LSTM|)."""
+    out = {}
+    for r in ALPHAS + BETAS:
+        for traj in ("A", "B"):
+            i_l = _select(specs, robot=r, w=0.0, traj=traj, group="table2")
+            i_h = _select(specs, robot=r, w=_hybrid_w(r), traj=traj, group="table2")
+            n_t = int(arrays["n_targets"][i_l[0]])
+            d_l = arrays["positions"][i_l, :n_t] - arrays["targets"][i_l, :n_t]
+            d_h = arrays["positions"][i_h, :n_t] - arrays["targets"][i_h, :n_t]
+            out[f"{r}-{traj}"] = {
+                "lstm_bias_mm": [round(float(x), 2) for x in d_l.reshape(-1, 2).mean(0)],
+                "hybrid_bias_mm": [round(float(x), 2) for x in d_h.reshape(-1, 2).mean(0)],
+                "mean_abs_action_change": float(np.abs(arrays["actions"][i_h, :n_t] - arrays["actions"][i_l, :n_t]).mean()),
+            }
+    return out
+
+
+def _workspace_points(run: _Run):
+    try:
+        return _dataset(run).positions
+    except Exception:  # noqa: BLE001 - a missing dataset only removes the background dots
+        return None
+
+
+def _trials(arrays, specs, **match):
+    idx = _select(specs, **match)
+    n_t = int(arrays["n_targets"][idx[0]])
+    return arrays["targets"][idx[0], :n_t], arrays["positions"][idx, :n_t]
+
+
+def _plot_table2(run: _Run, specs, arrays) -> None:
+    from ._plots import plot_tracking_grid, plot_trajectories
+    from ._trajectories import trajectory
+
+    ws = _workspace_points(run)
+    plot_trajectories(run.fig_dir / "trajectories.png", {n: trajectory(n, run.config.n_targets) for n in "AB"}, ws)
+    for ctrl_name, w_of in (("lstm", lambda r: 0.0), ("hybrid", _hybrid_w)):
+        panels = []
+        for traj in ("A", "B"):
+            for r in ("alpha0",) + ALPHAS + BETAS:
+                if r == "alpha0" and ctrl_name == "hybrid":
+                    continue
+                tg, tr = _trials(arrays, specs, robot=r, w=w_of(r), traj=traj, group="table2")
+                panels.append({"title": f"{r}, {ctrl_name}{'' if w_of(r) in (0.0, 0.1) else f' w={w_of(r):g}'}, {traj}",
+                               "targets": tg, "trials": tr})
+        plot_tracking_grid(run.fig_dir / f"table2_{ctrl_name}.png", panels, ws, ncols=7 if ctrl_name == "lstm" else 6,
+                           suptitle=f"Table 2, {ctrl_name} controller (red desired, blue real, band: trials)")
+
+
+def _period_arrays(run: _Run):
+    if "runs_period" not in run.objects:
+        specs = json.loads((run.cache_dir / "runs_period_specs.json").read_text())
+        run.objects["runs_period"] = (specs, run.load_arrays("runs_period"))
+    return run.objects["runs_period"]
+
+
+def _stage_table3(run: _Run) -> dict:
+    from ._metrics import summarise
+    from ._plots import plot_tracking_grid
+
+    c = run.config
+    rows: dict[str, dict] = {}
+    panels = []
+    ws = _workspace_points(run)
+    for label, period in c.table3_periods_s:
+        specs = [dict(robot=r, w=_hybrid_w(r), switch=None, traj=traj, n_targets=c.n_targets, trial=trial)
+                 for traj in ("A", "B") for trial in range(c.trials) for r in ALPHAS + BETAS]
+        arrays = _run_batch(run, specs, period, f"Table 3 at {period:g} s")
+        run.save_arrays(f"runs_{label}", **arrays)
+        for group, robots in (("alpha*", ALPHAS), ("beta*", BETAS)):
+            for traj in ("A", "B"):
+                idx = _select(specs, robot=robots, traj=traj)
+                rows.setdefault(f"{group}-{label}", {})[traj] = summarise(_errors(arrays, idx))
+        tg, tr = _trials(arrays, specs, robot="alpha1", traj="A")
+        panels.append({"title": f"alpha1, hybrid, A, {label} ({period:g} s)", "targets": tg, "trials": tr})
+    specs, arrays = _period_arrays(run)
+    for n_t in c.table3_targets:
+        for group, robots in (("alpha*", ALPHAS), ("beta*", BETAS)):
+            for traj in ("A", "B"):
+                idx = _select(specs, robot=robots, traj=traj, n_targets=n_t, group="table3")
+                rows.setdefault(f"{group}-{n_t} steps", {})[traj] = summarise(_errors(arrays, idx))
+        tg, tr = _trials(arrays, specs, robot="alpha1", traj="A", n_targets=n_t, group="table3")
+        panels.append({"title": f"alpha1, hybrid, A, {n_t} targets", "targets": tg, "trials": tr})
+    plot_tracking_grid(run.fig_dir / "table3.png", panels, ws, ncols=4,
+                       suptitle="Table 3: hybrid on alpha1, trajectory A (Fig. 9 style)")
+    return {"table": {k: {t: _ms(v) for t, v in d.items()} for k, d in rows.items()}, "details": rows}
+
+
+def _stage_table4(run: _Run) -> dict:
+    from ._plots import plot_switch
+
+    specs, arrays = _period_arrays(run)
+    rows = {}
+    runs = {}
+    for sw in SWITCH_STEPS:
+        rows[str(sw)] = _group_stats(arrays, specs, robot="alpha1", traj="B", group="table4", switch=sw)
+        tg, runs[sw] = _trials(arrays, specs, robot="alpha1", traj="B", group="table4", switch=sw)
+    hybrid = _group_stats(arrays, specs, robot="alpha1", traj="B", group="table2", w=0.1)
+    # Error before / after the switch, to show what the kinematics controller alone does.
+    from ._metrics import summarise
+
+    split = {}
+    for sw in SWITCH_STEPS:
+        idx = _select(specs, robot="alpha1", traj="B", group="table4", switch=sw)
+        n_t = int(arrays["n_targets"][idx[0]])
+        e = np.stack([_errors(arrays, np.asarray([i])) for i in idx])
+        split[str(sw)] = {"before": summarise(e[:, :sw])["mean"], "after": summarise(e[:, sw:n_t])["mean"]}
+    plot_switch(run.fig_dir / "table4.png", tg, runs, _workspace_points(run))
+    return {"table": {k: _ms(v) for k, v in rows.items()}, "details": rows, "hybrid_alpha1_B": hybrid,
+            "before_after_switch_mean_pct": split}
+
+
+def _stage_sim_study(run: _Run) -> dict:
+    try:
+        from ._sim_study import run_sim_study
+    except ImportError as exc:
+        return {"available": False, "reason": f"jaxsoft._sim_study is not available ({exc})"}
+    kwargs: dict[str, Any] = {"quick": run.config.quick}
+    params = inspect.signature(run_sim_study).parameters
+    for name in ("out_dir", "out", "fig_dir"):
+        if name in params:
+            kwargs[name] = run.fig_dir
+            break
+    if "seed" in params:
+        kwargs["seed"] = run.config.seed
+    if "progress" in params:
+        kwargs["progress"] = True
+    res = run_sim_study(**kwargs)
+    res = json.loads(json.dumps(res, default=_json_default))
+    return {"available": True, **res}
+
+
+_STAGE_FNS = {
+    "collect": _stage_collect,
+    "train": _stage_train,
+    "fig5b": _stage_fig5b,
+    "table1": _stage_table1,
+    "table2": _stage_table2,
+    "table3": _stage_table3,
+    "table4": _stage_table4,
+    "sim_study": _stage_sim_study,
+}
+
+
+# ---------------------------------------------------------------------------------------------------
+# results.json and report.md
+
+
+def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
+    def table(name):
+        return stages.get(name, {}).get("table", {})
+
+    sim = stages.get("sim_study", {})
+    sim_out = {k: _ms(sim[k]) for k in ("Hybrid", "CC") if isinstance(sim.get(k), dict)}
+    fig5b = stages.get("fig5b", {})
+    return {
+        "table1": table("table1"),
+        "table2": table("table2"),
+        "table3": table("table3"),
+        "table4": table("table4"),
+        "sim_study": sim_out if sim_out else {"available": False},
+        "fig5b": {k: fig5b.get(k) for k in ("alpha_vs_alpha0_mm", "beta_vs_alpha0_mm")},
+        "timing_s": timing,
+        "config": dataclasses.asdict(config),
+        "units": "percent of the working space (fig5b: mm)",
+    }
+
+
+def _pm(d) -> str:
+    if d is None:
+        return "-"
+    if isinstance(d, dict):
+        m, s = d.get("mean"), d.get("std")
+    else:
+        m, s = d
+    if m is None:
+        return "-"
+    if s is None or (isinstance(s, float) and math.isnan(s)):
+        return f"{m:.2f}"
+    return f"{m:.1f} +- {s:.1f}"
+
+
+def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> str:
+    from ._calibrate import WORKSPACE_MM
+    from ._metrics import ARM_ERROR_DEFINITION, ERROR_DEFINITION
+    from ._trajectories import CIRCLE_RADIUS_MM, CURVE_AMPLITUDE_MM, SQUARE_HALF_SIDE_MM, TRIANGLE_RADIUS_MM
+
+    c = config
+    L = []
+    L += ["# jaxsoft reproduce: the paper's experiments on the simulated robots", ""]
+    if c.quick:
+        L += ["**QUICK RUN (`--quick`)**: a reduced smoke version, *not* the reproduction: "
+              f"{c.n_samples} samples instead of 20000, LSTM {c.lstm} instead of 4-10-128-0.1 "
+              f"({c.max_epochs} epochs), Table 1 on scaled-down configurations ({', '.join(c.table1_configs)}, "
+              f"{c.table1_max_epochs} epoch), {c.trials} trial(s) per robot instead of 3, "
+              f"Fig. 5B on {c.calib_workspace_samples} / {c.calib_compare_steps} samples. "
+              "The numbers only show that every stage runs.", ""]
+    L += ["All results are from simulated robots (`jaxsoft.named_robot`), never tuned to a controller result. "
+          "The paper's figures are from the physical rig.", ""]
+    L += ["## Definitions", "",
+          f"- Tracking error (Tables 2-4): {ERROR_DEFINITION}. The target of tick t is the desired p_(t+1); "
+          "the error of tick t is measured at the end of that control period (tracker noise included).",
+          f"- Simulation study: {ARM_ERROR_DEFINITION}.",
+          f"- Table 1: {stages.get('table1', {}).get('definition', '-')}. The paper does not define its "
+          "Table 1 figure; the columns compare in ranking, not necessarily in value (no std: one test split).",
+          f"- Trajectory A: a circle of radius {CIRCLE_RADIUS_MM:g} mm then a square of half-side "
+          f"{SQUARE_HALF_SIDE_MM:g} mm, both centred on the rest position; B: an equilateral triangle of "
+          f"circumradius {TRIANGLE_RADIUS_MM:g} mm then a wave x = -R cos(pi s), y = {CURVE_AMPLITUDE_MM:g} sin(2 pi s) "
+          f"(R = {TRIANGLE_RADIUS_MM:g} mm); targets equally spaced in arc length ({c.n_targets} by default). "
+          "See `trajectories.png`.",
+          "- LSTM rows: the hybrid with w = 0 (its action equals the LSTM's exactly). Hybrid: w = 0.1, "
+          f"beta3 w = {BETA3_W:g} as in the paper (`beta*-Hybrid`); `beta*-Hybrid (w=0.1)` keeps 0.1 on beta3 too. "
+          "Kinematics controller: the paper-faithful iterative solver (5 Adam steps, lr 0.02, for K and for "
+          "the action, warm-started), positions normalised by the working-space half side.",
+          "- Trials differ in the plant's noise (actuation pressure noise and tracker noise); a robot's trial "
+          "k gets the same noise keys under every controller.", ""]
+    L += ["## Configuration", "", "```json", json.dumps(dataclasses.asdict(c), indent=1), "```", "",
+          f"Seed {c.seed} (data collection key PRNGKey(seed); LSTM initialisation, shuffling and dropout from "
+          "the same seed; closed-loop noise keys folded from it per robot, trial and trajectory).", ""]
+    tr = stages.get("train", {})
+    if tr:
+        L += ["## LSTM training", "",
+              f"{tr.get('label')} on {tr.get('n_samples')} samples (split {tr.get('split_sizes')}), best epoch "
+              f"{tr.get('best_epoch')} of {tr.get('epochs_run')} (max {c.max_epochs}, "
+              f"{'stopped early' if tr.get('stopped_early') else 'epoch budget reached'}), test error "
+              f"{tr.get('test_error_pct', float('nan')):.2f} %, training wall time {tr.get('train_time_s', 0):.0f} s.", ""]
+        if not tr.get("stopped_early") and not c.quick:
+            L += [f"The epoch budget ({c.max_epochs}) is set by the 15-minute limit of the full run on a 2-core CPU "
+                  "(about 20-30 s per epoch of the 4-10-128 LSTM there); the paper trained to early stopping "
+                  "(patience 5) on a GPU.", ""]
+    fb = stages.get("fig5b", {})
+    if fb:
+        L += ["## Fig. 5B: the same actuation sequence on different robots", "",
+              "| figure | ours (mm) | paper (mm) |", "| --- | --- | --- |",
+              f"| alpha0 vs alpha* | {fb.get('alpha_vs_alpha0_mm', float('nan')):.2f} | 1.52 |",
+              f"| alpha0 vs beta* | {fb.get('beta_vs_alpha0_mm', float('nan')):.2f} | 5.21 |",
+              f"| working space x / y | {fb['workspace_mm'][0]:.1f} / {fb['workspace_mm'][1]:.1f} | {WORKSPACE_MM} |",
+              "", "Per robot: " + ", ".join(f"{k} {v:.2f}" for k, v in fb.get("distance_to_alpha0_mm", {}).items()), ""]
+    t1 = stages.get("table1", {})
+    if t1:
+        L += ["## Table 1: LSTM test error", "",
+              f"Trained on the first {t1.get('n_samples')} samples, at most {c.table1_max_epochs} epoch(s) each "
+              "(the epoch budget is what the full run's time limit allows for five models on a 2-core CPU).", "",
+              "| layers-window-hidden-dropout | ours (%) | paper (%) | best epoch / epochs |", "| --- | --- | --- | --- |"]
+        for label, v in t1["table"].items():
+            d = t1["details"][label]
+            L.append(f"| {label} | {v['mean']:.2f} | {PAPER['table1'].get(label, '-')} | {d['best_epoch']} / {d['epochs_run']} |")
+        L.append("")
+    t2 = stages.get("table2", {})
+    if t2:
+        L += ["## Table 2: trajectory following (error % of the working space, mean +- std)", "",
+              "| robot-controller | A (ours) | A (paper) | B (ours) | B (paper) |", "| --- | --- | --- | --- | --- |"]
+        for k, v in t2["details"].items():
+            p = PAPER["table2"].get(k, {})
+            L.append(f"| {k} | {_pm(v['A'])} | {_pm(p.get('A'))} | {_pm(v['B'])} | {_pm(p.get('B'))} |")
+        L += ["", "Per robot (mean +- std over steps and trials):", "",
+              "| robot-controller | A | B |", "| --- | --- | --- |"]
+        for k, v in t2["per_robot"].items():
+            L.append(f"| {k} | {_pm(v['A'])} | {_pm(v['B'])} |")
+        L += ["", "Paper: beta3's LSTM error over 10 %, its hybrid at w = 0.5 under 6 %; best alpha3, B, 2.8 %.", "",
+              "Measurements behind the comparison (mean signed error of the LSTM and of the hybrid, mm, and the "
+              "mean change the kinematics blend makes to the LSTM's action):", "",
+              "| robot-trajectory | LSTM bias (x, y) mm | hybrid bias (x, y) mm | mean abs action change |",
+              "| --- | --- | --- | --- |"]
+        for k, v in t2.get("diagnostics", {}).items():
+            L.append(f"| {k} | {v['lstm_bias_mm']} | {v['hybrid_bias_mm']} | {v['mean_abs_action_change']:.3f} |")
+        L += ["", _table2_discussion(t2), "",
+              "Figures: `table2_lstm.png`, `table2_hybrid.png` (light green: alpha0's working space from the "
+              "collected data; red: desired; blue: mean real path; light blue: band over trials).", ""]
+    t3 = stages.get("table3", {})
+    if t3:
+        L += ["## Table 3: adaptation (hybrid; error %)", "",
+              "| robot-situation | A (ours) | A (paper) | B (ours) | B (paper) |", "| --- | --- | --- | --- | --- |"]
+        for k, v in t3["details"].items():
+            p = PAPER["table3"].get(k, {})
+            L.append(f"| {k} | {_pm(v['A'])} | {_pm(p.get('A'))} | {_pm(v['B'])} | {_pm(p.get('B'))} |")
+        L += ["", "4Hz / 2.5Hz: control period 0.25 s / 0.4 s with the LSTM trained at 0.3 s; 300 / 500 steps: the "
+              "same paths discretised into 300 / 500 targets at 0.3 s. Figure: `table3.png`.", ""]
+    t4 = stages.get("table4", {})
+    if t4:
+        L += ["## Table 4: kinematics only (w = 1) from the switch step (alpha1, trajectory B)", "",
+              "| switch step | ours (%) | paper (%) | ours before / after the switch (mean %) |", "| --- | --- | --- | --- |"]
+        for k, v in t4["details"].items():
+            ba = t4["before_after_switch_mean_pct"][k]
+            L.append(f"| {k} | {_pm(v)} | {_pm(PAPER['table4'][k])} | {ba['before']:.1f} / {ba['after']:.1f} |")
+        L += ["", f"Hybrid alone on alpha1, B: ours {_pm(t4['hybrid_alpha1_B'])}, paper 4.1. Figure: `table4.png`.", ""]
+    sim = stages.get("sim_study", {})
+    L += ["## Simulation study: hybrid vs CC on 25 1-DOF arms", ""]
+    if sim.get("available"):
+        L += ["| controller | ours (%) | paper (%) |", "| --- | --- | --- |"]
+        for k in ("Hybrid", "CC"):
+            L.append(f"| {k} | {_pm(sim.get(k))} | {_pm(PAPER['sim_study'][k])} |")
+        extra = {k: v for k, v in sim.items() if k not in ("Hybrid", "CC", "available")}
+        if extra:
+            L += ["", "Details:", "", "```json", json.dumps(extra, indent=1, default=str)[:4000], "```"]
+        L.append("")
+    else:
+        L += [f"Not available in this installation: {sim.get('reason', 'stage not run')}.", ""]
+    L += ["## Wall time per stage", "", "| stage | wall time (s) | from cache |", "| --- | --- | --- |"]
+    for name in STAGES:
+        if name in timing.get("stages", {}):
+            st = timing["stages"][name]
+            L.append(f"| {name} | {st['wall_s']:.1f} | {'yes' if st['cached'] else 'no'} |")
+    L += ["", f"Total wall time of this invocation: {timing.get('total_s', 0):.1f} s on {platform.machine()} "
+          f"({os.cpu_count()} CPU cores), Python {sys.version.split()[0]}. Cached stages show the wall time of the "
+          "run that computed them. The `table2` stage includes every closed loop at the training period "
+          "(Table 3's 300/500-target runs and Table 4's runs too).", ""]
+    return "\n".join(L)
+
+
+def _table2_discussion(t2: dict) -> str:
+    d = t2["details"]
+    lines = ["**Comparison with the paper.**"]
+    for traj in ("A", "B"):
+        a_l, a_h = d["alpha*-LSTM"][traj]["mean"], d["alpha*-Hybrid"][traj]["mean"]
+        b_l, b_h = d["beta*-LSTM"][traj]["mean"], d["beta*-Hybrid"][traj]["mean"]
+        a0 = d["alpha0-LSTM"][traj]["mean"]
+        lines.append(
+            f"Trajectory {traj}: alpha0-LSTM {a0:.2f} %; on alpha* the hybrid {'lowers' if a_h < a_l else 'does not lower'} "
+            f"the LSTM's error ({a_l:.2f} -> {a_h:.2f} %); on beta* it {'lowers' if b_h < b_l else 'does not lower'} it "
+            f"({b_l:.2f} -> {b_h:.2f} %). The paper: the hybrid lowers it on both "
+            f"(alpha* {PAPER['table2']['alpha*-LSTM'][traj][0]} -> {PAPER['table2']['alpha*-Hybrid'][traj][0]}, "
+            f"beta* {PAPER['table2']['beta*-LSTM'][traj][0]} -> {PAPER['table2']['beta*-Hybrid'][traj][0]})."
+        )
+    mism = d["beta*-LSTM"]["A"]["mean"] / max(d["alpha0-LSTM"]["A"]["mean"], 1e-9)
+    lines.append(f"The LSTM's error on beta* is {mism:.1f}x its error on alpha0 (trajectory A; paper: "
+                 f"{6.8 / 3.4:.1f}x). The bias columns above show how much of the error is a steady offset "
+                 "(which an online correction can remove) and how far the blend moves the actions.")
+    return " ".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------------
+
+
+def reproduce(
+    out: str | os.PathLike = "results",
+    config: ReproduceConfig | None = None,
+    *,
+    stages: tuple = STAGES,
+    force: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Run (or load from cache) every stage and write ``OUT/report.md`` and ``OUT/results.json``.
+
+    Args:
+        out: output folder.
+        config: :class:`ReproduceConfig` (default: the full run).
+        stages: which stages to run (dependencies must be cached or included).
+        force: recompute stages even when cached.
+        log: progress sink (default: print to stderr).
+    Returns:
+        the ``results.json`` dict.
+    """
+    config = ReproduceConfig.full() if config is None else config
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    unknown = [s for s in stages if s not in STAGES]
+    if unknown:
+        raise ConfigError(f"unknown stages {unknown}; stages: {', '.join(STAGES)}")
+    out = Path(out)
+    run = _Run(out, config, log)
+    t_start = time.perf_counter()
+    results: dict[str, dict] = {}
+    timing: dict[str, Any] = {"stages": {}}
+    for i, name in enumerate(STAGES, 1):
+        cached = None if force else run.load_stage(name)
+        if name not in stages and cached is None:
+            continue
+        if cached is not None:
+            log(f"[{i}/{len(STAGES)}] {name}: cached ({cached['wall_s']:.1f} s when computed)")
+            results[name] = cached["result"]
+            timing["stages"][name] = {"wall_s": cached["wall_s"], "cached": True}
+            continue
+        log(f"[{i}/{len(STAGES)}] {name}: running")
+        t0 = time.perf_counter()
+        res = _STAGE_FNS[name](run)
+        wall = time.perf_counter() - t0
+        res = json.loads(json.dumps(res, default=_json_default))
+        run.save_stage(name, res, wall)
+        results[name] = res
+        timing["stages"][name] = {"wall_s": wall, "cached": False}
+        log(f"[{i}/{len(STAGES)}] {name}: done in {wall:.1f} s")
+    timing["total_s"] = time.perf_counter() - t_start
+    flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
+    flat_timing["total"] = timing["total_s"]
+    res_json = _results_json(results, flat_timing, config)
+    (out / "results.json").write_text(json.dumps(res_json, indent=1, default=_json_default))
+    (out / "report.md").write_text(_report(results, timing, config, out))
+    log(f"wrote {out / 'report.md'} and {out / 'results.json'} ({timing['total_s']:.1f} s)")
+    return res_json

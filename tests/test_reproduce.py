@@ -1,0 +1,85 @@
+"""``jaxsoft reproduce --quick`` end to end: results.json layout with finite values, report, figures,
+the stage cache, and user errors."""
+
+import json
+import math
+import time
+
+import pytest
+
+from jaxsoft.cli import main
+
+TABLE2_ROWS = ("alpha0-LSTM", "alpha*-LSTM", "alpha*-Hybrid", "beta*-LSTM", "beta*-Hybrid")
+TABLE3_ROWS = tuple(f"{g}-{s}" for g in ("alpha*", "beta*") for s in ("4Hz", "2.5Hz", "300 steps", "500 steps"))
+
+
+def _finite_ms(d):
+    return set(d) >= {"mean", "std"} and math.isfinite(d["mean"]) and math.isfinite(d["std"]) and d["std"] >= 0
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    t0 = time.perf_counter()
+    rc = main(["reproduce", "--quick", "--out", str(out)])
+    return out, rc, time.perf_counter() - t0
+
+
+@pytest.mark.slow
+def test_quick_results_json_layout(quick_run):
+    out, rc, _ = quick_run
+    assert rc == 0
+    r = json.loads((out / "results.json").read_text())
+    for row in TABLE2_ROWS:
+        for traj in ("A", "B"):
+            assert _finite_ms(r["table2"][row][traj]), (row, traj)
+    for row in TABLE3_ROWS:
+        for traj in ("A", "B"):
+            assert _finite_ms(r["table3"][row][traj]), (row, traj)
+    assert set(r["table4"]) == {"100", "200", "300", "350"}
+    assert all(_finite_ms(v) for v in r["table4"].values())
+    assert set(r["table1"]) == set(r["config"]["table1_configs"]) and len(r["table1"]) == 5
+    assert all(_finite_ms(v) for v in r["table1"].values())
+    for k in ("alpha_vs_alpha0_mm", "beta_vs_alpha0_mm"):
+        assert math.isfinite(r["fig5b"][k]) and r["fig5b"][k] > 0
+    if r["sim_study"].get("available", True):
+        assert _finite_ms(r["sim_study"]["Hybrid"]) and _finite_ms(r["sim_study"]["CC"])
+    for stage in ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "total"):
+        assert math.isfinite(r["timing_s"][stage]) and r["timing_s"][stage] >= 0
+    # errors are percentages of the working space: bounded, and w = 0.5 changes beta3's result
+    assert 0 < r["table2"]["beta*-Hybrid"]["A"]["mean"] < 100
+    assert r["table2"]["beta*-Hybrid"]["A"] != r["table2"]["beta*-Hybrid (w=0.1)"]["A"]
+
+
+@pytest.mark.slow
+def test_quick_report_and_figures(quick_run):
+    out, rc, _ = quick_run
+    assert rc == 0
+    report = (out / "report.md").read_text()
+    assert "QUICK RUN" in report
+    for needle in ("Table 2", "Table 3", "Table 4", "Table 1", "Fig. 5B", "Wall time per stage", "3.4 +- 2.7",
+                   "8.7 +- 7.5", "Definitions", "Configuration"):
+        assert needle in report, needle
+    for png in ("trajectories.png", "table2_lstm.png", "table2_hybrid.png", "table3.png", "table4.png"):
+        assert (out / png).stat().st_size > 10_000, png
+
+
+@pytest.mark.slow
+def test_second_run_uses_the_cache(quick_run, capsys):
+    out, rc, first = quick_run
+    assert rc == 0
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
+    capsys.readouterr()
+    t0 = time.perf_counter()
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    second = time.perf_counter() - t0
+    err = capsys.readouterr().err
+    assert err.count("cached") == 8
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")} == before
+    assert second < 0.2 * first
+
+
+def test_user_errors(tmp_path, capsys):
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "table9"]) == 2
+    assert "table9" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path), "--max-epochs", "0"]) == 2

@@ -119,6 +119,7 @@ def run_rate(rate_hz: float, ticks: int, host, plant_kind: str, tracker_mode: st
                         max_delta=2.0, fsync="async")
     summary = run_session(cfg, plant=plant, params=params, host=host, on_tick=records.append)
     lat = [r["controller_latency_s"] for r in records if "controller_latency_s" in r]
+    obs_lat = [r["observe_latency_s"] for r in records if "observe_latency_s" in r]
     late = [r["lateness_s"] for r in records]
     dur = [r["tick_duration_s"] for r in records if "tick_duration_s" in r]
     return {
@@ -127,6 +128,7 @@ def run_rate(rate_hz: float, ticks: int, host, plant_kind: str, tracker_mode: st
         "status": summary["status"],
         "tracker_mode": tracker_mode,
         "controller_latency_in_loop": _pct(lat),
+        "observe_action_latency_in_loop": _pct(obs_lat) if obs_lat else None,
         "tick_lateness_jitter": _pct(late),
         "tick_busy_time": _pct(dur),
         "deadline_misses": summary["deadline_misses"],

@@ -136,6 +136,7 @@ class TrackingPolicy:
             raise ValueError(f"targets must be a finite (T, 2) array in mm, got shape {self.targets.shape}")
         self.probe = probe
         self.last_latency_s: float | None = None
+        self.last_observe_s: float | None = None
         self._stepped = False
 
     def target(self, tick: int) -> np.ndarray:
@@ -155,8 +156,16 @@ class TrackingPolicy:
         """Tell the controller the action applied this tick (only on ticks where it was stepped:
         on a held tick its history is left as it is)."""
         observe = getattr(self.controller, "observe_action", None)
+        self.last_observe_s = None
         if observe is not None and self._stepped:
+            t = time.perf_counter()
             observe(action)
+            state = getattr(self.controller, "state", None)
+            if state is not None:  # wait here, so the next step's latency does not include it
+                import jax
+
+                jax.block_until_ready(state)
+            self.last_observe_s = time.perf_counter() - t
         self._stepped = False
 
 
@@ -619,6 +628,8 @@ def run_rig(tracker: NDIClient, valves: ValveBoardClient, policy, *, ticks: int,
                 record["applied_action"] = applied
                 last_safe = applied
                 policy.applied(applied)
+                if getattr(policy, "last_observe_s", None) is not None:
+                    record["observe_latency_s"] = policy.last_observe_s
                 if ack.flags & FLAG_WATCHDOG:
                     record["faults"].append("valve_watchdog_vented")
             t_end = clock.now()

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hw_bridge import VirtualClock
 from hw_bridge.valve import CMD_CONFIG, CMD_SET, CMD_VENT, encode_command
@@ -145,3 +147,35 @@ def test_arduino_sketch_compiles_and_runs_against_a_mock_core(tmp_path):
     assert build.returncode == 0, build.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
     assert run.returncode == 0 and run.stdout.strip() == "sketch OK", (run.returncode, run.stdout)
+
+
+def _replay_both(binary, events):
+    lines = "".join(f"{t} {data.hex() if data else '-'}\n" for t, data in events)
+    run = subprocess.run([str(binary), "replay"], input=lines, capture_output=True, text=True, timeout=30)
+    assert run.returncode == 0, run.stderr
+    clock = VirtualClock(0.0)
+    board = SimulatedValveBoard(None, clock)
+    py = []
+    for t_ms, data in events:
+        clock.sleep_until(t_ms / 1000.0)
+        replies = board.receive(data, clock.now(), board.baud) if data else []
+        if not data:
+            board.poll()
+        text = " ".join(payload.hex() for _, payload, _ in replies) or "-"
+        py.append(f"{text} | " + " ".join(str(v) for v in board.applied_mbar))
+    return [line.strip() for line in run.stdout.strip().splitlines()], py
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.integers(0, 1500), st.one_of(
+    st.binary(max_size=30),
+    st.builds(lambda k, s, v: encode_command(k, s, v), st.sampled_from([CMD_SET, CMD_VENT, CMD_CONFIG]),
+              st.integers(0, 255), st.lists(st.integers(0, 0xFFFF), min_size=4, max_size=4)),
+)), min_size=1, max_size=25))
+def test_fuzz_python_board_matches_firmware(firmware_test_binary, steps):
+    t, events = 0, []
+    for dt, data in steps:
+        t += dt
+        events.append((t, data))
+    c_lines, py_lines = _replay_both(firmware_test_binary, events)
+    assert c_lines == py_lines

@@ -161,17 +161,18 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as log_root:
         slow = run_rate(3.3, args.ticks_slow, host, args.plant, "TX", log_root)
         fast = run_rate(50.0, args.ticks_fast, host, args.plant, "BX", log_root)
+    from jaxsoft._bench import environment
+
     result = {
         "benchmark": "bench_rig",
+        "environment": environment(),
         "device_kind": jax.devices()[0].device_kind,
         "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
         "controller": args.controller,
         "plant": args.plant,
         "controller_compile_s": compile_s,
         "controller_latency_baseline_outside_loop": baseline,
         "controller_steps_per_s_baseline": 1e3 / baseline["p50_ms"],
-        "load_average_1min": os.getloadavg()[0],
         "rates": [slow, fast],
         "latency_ratio_in_loop_vs_baseline_p50": {
             f"{r['rate_hz']:g}Hz": r["controller_latency_in_loop"]["p50_ms"] / baseline["p50_ms"] for r in (slow, fast)

@@ -186,8 +186,9 @@ class _Run:
             return None
         return data
 
-    def save_stage(self, name: str, result: dict, wall_s: float) -> None:
-        data = {"stage": name, "config_hash": self.config.hash(), "wall_s": wall_s, "result": result}
+    def save_stage(self, name: str, result: dict, wall_s: float, cpu_s: float | None = None) -> None:
+        data = {"stage": name, "config_hash": self.config.hash(), "wall_s": wall_s, "cpu_s": cpu_s,
+                "result": result}
         tmp = self.stage_path(name).with_suffix(".json.tmp")
         tmp.write_text(json.dumps(data, indent=1, default=_json_default))
         os.replace(tmp, self.stage_path(name))
@@ -583,7 +584,7 @@ def _stage_sim_study(run: _Run) -> dict:
     try:
         from ._sim_study import run_sim_study
     except ImportError as exc:
-        return {"available": False, "reason": f"jaxsoft._sim_study is not available ({exc})"}
+        return {"available": False, "reason": f"jaxsoft._sim_study is not available ({exc})", "_nocache": True}
     kwargs: dict[str, Any] = {"quick": run.config.quick}
     params = inspect.signature(run_sim_study).parameters
     for name in ("out_dir", "out", "fig_dir"):
@@ -594,10 +595,24 @@ def _stage_sim_study(run: _Run) -> dict:
         kwargs["seed"] = run.config.seed
     if "progress" in params:
         kwargs["progress"] = True
-    res = run_sim_study(**kwargs)
+    try:
+        res = run_sim_study(**kwargs)
+    except Exception as exc:  # noqa: BLE001 - another module's failure must not lose the other tables
+        run.log(f"    sim_study FAILED: {type(exc).__name__}: {exc}")
+        return {"available": False, "reason": f"run_sim_study raised {type(exc).__name__}: {exc}", "_nocache": True}
     res = json.loads(json.dumps(res, default=_json_default))
     return {"available": True, **res}
 
+
+#: The stages each study needs (the experiments/ scripts run these; cached ones are loaded).
+STUDY_STAGES = {
+    "fig5b": ("fig5b",),
+    "table1": ("collect", "table1"),
+    "table2": ("collect", "train", "table2"),
+    "table3": ("collect", "train", "table2", "table3"),
+    "table4": ("collect", "train", "table2", "table4"),
+    "sim_study": ("sim_study",),
+}
 
 _STAGE_FNS = {
     "collect": _stage_collect,
@@ -744,7 +759,8 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
             p = PAPER["table3"].get(k, {})
             L.append(f"| {k} | {_pm(v['A'])} | {_pm(p.get('A'))} | {_pm(v['B'])} | {_pm(p.get('B'))} |")
         L += ["", "4Hz / 2.5Hz: control period 0.25 s / 0.4 s with the LSTM trained at 0.3 s; 300 / 500 steps: the "
-              "same paths discretised into 300 / 500 targets at 0.3 s. Figure: `table3.png`.", ""]
+              "same paths discretised into 300 / 500 targets at 0.3 s. Hybrid w = 0.1, beta3 w = 0.5 (as in Table 2). "
+              "Figure: `table3.png`.", ""]
     t4 = stages.get("table4", {})
     if t4:
         L += ["## Table 4: kinematics only (w = 1) from the switch step (alpha1, trajectory B)", "",
@@ -765,13 +781,17 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
         L.append("")
     else:
         L += [f"Not available in this installation: {sim.get('reason', 'stage not run')}.", ""]
-    L += ["## Wall time per stage", "", "| stage | wall time (s) | from cache |", "| --- | --- | --- |"]
+    L += ["## Wall time per stage", "",
+          "CPU time is this process's (all threads); on a shared machine wall time exceeds it by the time other "
+          "processes held the cores.", "",
+          "| stage | wall time (s) | CPU time (s) | from cache |", "| --- | --- | --- | --- |"]
     for name in STAGES:
         if name in timing.get("stages", {}):
             st = timing["stages"][name]
-            L.append(f"| {name} | {st['wall_s']:.1f} | {'yes' if st['cached'] else 'no'} |")
+            cpu = "-" if st.get("cpu_s") is None else f"{st['cpu_s']:.1f}"
+            L.append(f"| {name} | {st['wall_s']:.1f} | {cpu} | {'yes' if st['cached'] else 'no'} |")
     L += ["", f"Total wall time of this invocation: {timing.get('total_s', 0):.1f} s on {platform.machine()} "
-          f"({os.cpu_count()} CPU cores), Python {sys.version.split()[0]}. Cached stages show the wall time of the "
+          f"({os.cpu_count()} CPU cores, 1-minute load average {timing.get('load_average_1min_at_end')} at the end), Python {sys.version.split()[0]}. Cached stages show the wall time of the "
           "run that computed them. The `table2` stage includes every closed loop at the training period "
           "(Table 3's 300/500-target runs and Table 4's runs too).", ""]
     return "\n".join(L)
@@ -837,20 +857,27 @@ def reproduce(
         if cached is not None:
             log(f"[{i}/{len(STAGES)}] {name}: cached ({cached['wall_s']:.1f} s when computed)")
             results[name] = cached["result"]
-            timing["stages"][name] = {"wall_s": cached["wall_s"], "cached": True}
+            timing["stages"][name] = {"wall_s": cached["wall_s"], "cpu_s": cached.get("cpu_s"), "cached": True}
             continue
         log(f"[{i}/{len(STAGES)}] {name}: running")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = _STAGE_FNS[name](run)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         res = json.loads(json.dumps(res, default=_json_default))
-        run.save_stage(name, res, wall)
+        if not res.pop("_nocache", False):  # a stage that could not run is retried next time
+            run.save_stage(name, res, wall, cpu)
         results[name] = res
-        timing["stages"][name] = {"wall_s": wall, "cached": False}
-        log(f"[{i}/{len(STAGES)}] {name}: done in {wall:.1f} s")
+        timing["stages"][name] = {"wall_s": wall, "cpu_s": cpu, "cached": False}
+        log(f"[{i}/{len(STAGES)}] {name}: done in {wall:.1f} s (CPU time of this process {cpu:.1f} s)")
     timing["total_s"] = time.perf_counter() - t_start
     flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
     flat_timing["total"] = timing["total_s"]
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = None
+    timing["load_average_1min_at_end"] = load
     res_json = _results_json(results, flat_timing, config)
     (out / "results.json").write_text(json.dumps(res_json, indent=1, default=_json_default))
     (out / "report.md").write_text(_report(results, timing, config, out))

@@ -1,0 +1,20 @@
+"""Simulation study: hybrid vs CC controller on the 25 (E, nu) 1-DOF arms.
+
+Thin entry point over the library: runs the stages this study needs (`jaxsoft._reproduce.STUDY_STAGES`),
+loading any already cached in the output folder, then writes OUT/report.md and OUT/results.json.
+
+    python experiments/sim_study.py [--quick] [--out results]
+"""
+
+import argparse
+
+from jaxsoft._reproduce import STUDY_STAGES, ReproduceConfig, reproduce
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="reduced smoke version")
+    parser.add_argument("--out", default="results", help="output folder (default results/)")
+    args = parser.parse_args()
+    config = ReproduceConfig.quick_config() if args.quick else ReproduceConfig.full()
+    results = reproduce(args.out, config, stages=STUDY_STAGES["sim_study"])
+    print(results.get("sim_study"))

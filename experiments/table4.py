@@ -1,0 +1,20 @@
+"""Table 4: alpha1, trajectory B, hybrid then kinematics only (w = 1) from step 100/200/300/350.
+
+Thin entry point over the library: runs the stages this study needs (`jaxsoft._reproduce.STUDY_STAGES`),
+loading any already cached in the output folder, then writes OUT/report.md and OUT/results.json.
+
+    python experiments/table4.py [--quick] [--out results]
+"""
+
+import argparse
+
+from jaxsoft._reproduce import STUDY_STAGES, ReproduceConfig, reproduce
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="reduced smoke version")
+    parser.add_argument("--out", default="results", help="output folder (default results/)")
+    args = parser.parse_args()
+    config = ReproduceConfig.quick_config() if args.quick else ReproduceConfig.full()
+    results = reproduce(args.out, config, stages=STUDY_STAGES["table4"])
+    print(results.get("table4"))

@@ -381,6 +381,7 @@ def summarise(result: RigResult, *, rig=None, host=None, datasets=(), period_s: 
         # if the host could not vent, let the firmware watchdog's 3 periods pass before looking
         settle = 0.0 if result.vented else 3.5 * max(period_s, 0.3)
         summary["final_valve_state"] = rig.final_valve_state(settle_s=settle)
-        summary["virtual_clock_s"] = rig.clock.now()
+        if getattr(rig.clock, "virtual", False):
+            summary["virtual_clock_s"] = rig.clock.now()  # simulated time the run took
     return summary
 

@@ -392,7 +392,8 @@ def build_controller(config: SweepConfig):
     else:
         from ._arm import ARM_WORKSPACE_RAD
 
-        kin_params = kin.default_params(pos_scale=ARM_WORKSPACE_RAD / 2, pos_offset=[ARM_WORKSPACE_RAD / 2])
+        # as the simulation study (jaxsoft._sim_study): positions scaled by the 2.4 rad working space, no offset
+        kin_params = kin.default_params(pos_scale=ARM_WORKSPACE_RAD)
     make = _make_params_fn(config.controller)
     if config.controller == "lstm":
         return lstm, lstm_params, make
@@ -926,3 +927,93 @@ def plot_summary(out_dir: str | os.PathLike, summary: dict | None = None) -> Pat
     plt.close(fig)
     os.replace(tmp, path)
     return path
+
+
+# --- analysis (the notebook's loaders) ----------------------------------------------------------------
+
+
+def _reproduce_table(out_dir: Path) -> dict[str, np.ndarray]:
+    """Rows of a ``jaxsoft reproduce`` output in the sweep table's columns: the per-robot Table 2 runs
+    (``stages/table2.json``: w = 0 for the LSTM, the hybrid's w) and the simulation study's per-arm
+    errors (``stages/sim_study.json``, with E and nu; the CC controller has no w, so ``w`` is NaN)."""
+    rows: list[dict] = []
+    t2 = out_dir / "stages" / "table2.json"
+    if t2.exists():
+        per_robot = json.loads(t2.read_text()).get("result", {}).get("per_robot", {})
+        for key, by_traj in per_robot.items():
+            m = re.fullmatch(r"(\w+?)-(LSTM|Hybrid w=([0-9.]+))", key)
+            if not m:
+                continue
+            robot = m.group(1)
+            w = 0.0 if m.group(2) == "LSTM" else float(m.group(3))
+            for traj, st in by_traj.items():
+                rows.append(dict(name=robot, population=robot.rstrip("0123456789"),
+                                 controller="lstm" if w == 0 else "hybrid", w=w, trajectory=traj,
+                                 error_mean_pct=st["mean"], error_std_pct=st["std"]))
+    sim = out_dir / "stages" / "sim_study.json"
+    if sim.exists():
+        result = json.loads(sim.read_text()).get("result", {})
+        w_h = float(result.get("config", {}).get("w", 0.1) or 0.1) if isinstance(result.get("config"), dict) else 0.1
+        for arm in result.get("per_arm", []):
+            for ctrl, w in (("LSTM", 0.0), ("Hybrid", w_h), ("CC", float("nan"))):
+                if ctrl in arm:
+                    rows.append(dict(name=f"arm_E{arm['E_pa']:g}_nu{arm['nu']:g}", population="arm",
+                                     controller=ctrl.lower(), w=w, trajectory="arm",
+                                     youngs_modulus_pa=arm["E_pa"], poisson_ratio=arm["nu"],
+                                     error_mean_pct=arm[ctrl]["mean"], error_std_pct=arm[ctrl]["std"]))
+    if not rows:
+        raise SweepError(f"{out_dir}: a reproduce output without stages/table2.json or stages/sim_study.json results")
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    table = {}
+    for k in names:
+        values = [r.get(k, np.nan) for r in rows]
+        try:
+            table[k] = np.asarray(values, float)
+        except (TypeError, ValueError):
+            table[k] = np.asarray(["" if isinstance(v, float) and np.isnan(v) else v for v in values], str)
+    return table
+
+
+def analysis_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]:
+    """The rows of a sweep folder (``manifest.json``), a ``results.csv``, or a ``jaxsoft reproduce`` output
+    folder (``results.json`` / ``stages/``), as columns; returns ``(table, kind)`` with kind ``"sweep"`` or
+    ``"reproduce"``."""
+    path = Path(path)
+    if path.is_file():
+        return load_table(path), "sweep"
+    if (path / "manifest.json").exists():
+        return load_table(path / "results.csv" if (path / "results.csv").exists() else path), "sweep"
+    if (path / "stages").is_dir() or (path / "results.json").exists():
+        return _reproduce_table(path), "reproduce"
+    raise SweepError(f"{path}: neither a sweep folder (manifest.json) nor a reproduce output (stages/)")
+
+
+def per_variant_by_w(table: dict[str, np.ndarray]) -> dict:
+    """Each variant's mean error per ``w`` (averaged over trajectories and trials).
+
+    Returns ``{"names" (V,), "populations" (V,), "weights" (NW,), "errors" (V, NW) (NaN where a variant
+    was not run at that w), "best_w" (V,), "params": {column: (V,)}}``; rows whose ``w`` is NaN (a
+    controller without a weight, e.g. CC) are left out.
+    """
+    keep = np.isfinite(table["w"])
+    names_all = table["name"][keep]
+    w_all = table["w"][keep]
+    err_all = table["error_mean_pct"][keep]
+    names = np.asarray(list(dict.fromkeys(names_all)))
+    weights = np.unique(w_all)
+    index = {n: i for i, n in enumerate(names)}
+    vi = np.asarray([index[n] for n in names_all])
+    wi = np.searchsorted(weights, w_all)
+    total = np.zeros((len(names), len(weights)))
+    count = np.zeros_like(total)
+    np.add.at(total, (vi, wi), err_all)
+    np.add.at(count, (vi, wi), 1)
+    with np.errstate(invalid="ignore"):
+        errors = total / count
+    first = {n: i for i, n in reversed(list(enumerate(names_all)))}
+    rows = np.asarray([first[n] for n in names])
+    skip = {"w", "trial", "variant", "n_targets", "period_s", "error_mean_pct", "error_std_pct", "error_max_pct"}
+    params = {k: v[keep][rows] for k, v in table.items() if v.dtype.kind == "f" and k not in skip}
+    filled = np.where(np.isnan(errors), np.inf, errors)
+    return {"names": names, "populations": table["population"][keep][rows], "weights": weights,
+            "errors": errors, "best_w": weights[np.argmin(filled, axis=1)], "params": params}

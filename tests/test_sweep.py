@@ -272,3 +272,23 @@ def test_cli_user_errors(tmp_path, capsys, extra, needle):
 def test_cli_needs_the_lstm_weights(tmp_path, capsys):
     assert main(["sweep", "--out", str(tmp_path / "o"), "--variants", "2"]) == 2
     assert "--checkpoint FILE" in capsys.readouterr().err
+
+
+def test_arm_populations_targets_and_controller_dims():
+    from jaxsoft._sweep import build_controller, sweep_targets
+
+    grid = SweepConfig(plant="arm", period_s=1.0, arm_e_pa=(5e3, 10e3, 15e3), arm_nu=(0.25, 0.5),
+                       trajectories=("arm",), n_targets=12, lstm={"random_init": "1-3-8", "seed": 0})
+    pop = build_population(grid)
+    assert len(pop) == 6 and pop.names[1] == "arm_E5000_nu0.5" and set(pop.groups) == {"arm"}
+    np.testing.assert_allclose(np.asarray(pop.params.youngs_modulus_pa), [5e3, 5e3, 10e3, 10e3, 15e3, 15e3])
+    targets = sweep_targets(grid)
+    assert targets.shape == (1, 12, 1) and targets.min() >= 0.0 and targets.max() <= 2.4
+    controller, shared, _ = build_controller(grid)
+    assert (controller.obs_dim, controller.act_dim) == (1, 1)
+    uniform = dataclasses.replace(grid, arm_sampling="uniform", arm_e_pa=(5e3, 15e3), arm_nu=(0.25, 0.75),
+                                  variants=50)
+    e = np.asarray(build_population(uniform).params.youngs_modulus_pa)
+    assert e.shape == (50,) and e.min() >= 5e3 and e.max() <= 15e3 and np.unique(e).size == 50
+    with pytest.raises(ConfigError, match="unknown arm trajectories"):
+        sweep_targets(dataclasses.replace(grid, trajectories=("A",)))

@@ -1,0 +1,64 @@
+import json
+import os
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pytest
+from nbclient import NotebookClient
+
+from test_sweep_common import tiny_sweep_dir
+
+NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "analysis.ipynb"
+
+
+def _execute(results: Path, figures: Path, monkeypatch) -> dict:
+    figures.mkdir(parents=True, exist_ok=True)
+    monkeypatch.setenv("JAXSOFT_RESULTS", str(results))
+    monkeypatch.setenv("JAXSOFT_FIGURES", str(figures))
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(figures)}}).execute()
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+    assert not errors
+    images = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 3  # the three figures are shown inline
+    for name in ("error_vs_w.png", "error_material_plane.png", "best_w_distribution.png"):
+        assert (figures / name).stat().st_size > 5000, name
+    return json.loads((figures / "analysis_summary.json").read_text())
+
+
+def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_factory, tmp_path, monkeypatch):
+    sweep = tiny_sweep_dir(tmp_path_factory)
+    got = _execute(sweep, tmp_path, monkeypatch)
+    ref = json.loads((sweep / "summary.json").read_text())
+    assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
+    for g, s in ref["populations"].items():
+        assert got["best_w_of_population"][g] == s["best_w_of_population"]
+        assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
+        np.testing.assert_allclose(list(got["error_vs_w"][g].values()), s["error_mean_pct_by_w"], atol=2e-3)
+
+
+def _fake_reproduce(out: Path) -> None:
+    """The stage files of ``jaxsoft reproduce`` that the notebook reads (their layout as written by
+    jaxsoft._reproduce): Table 2 per robot and the simulation study per arm."""
+    (out / "stages").mkdir(parents=True)
+    st = lambda m: {"mean": m, "std": m / 2, "n_steps": 400}  # noqa: E731
+    per_robot = {"alpha0-LSTM": {"A": st(3.0), "B": st(3.2)},
+                 "alpha1-LSTM": {"A": st(4.0), "B": st(4.4)}, "alpha1-Hybrid w=0.1": {"A": st(3.5), "B": st(3.3)},
+                 "beta3-LSTM": {"A": st(11.0), "B": st(10.0)}, "beta3-Hybrid w=0.1": {"A": st(8.0), "B": st(7.0)},
+                 "beta3-Hybrid w=0.5": {"A": st(5.0), "B": st(6.0)}}
+    (out / "stages" / "table2.json").write_text(json.dumps({"stage": "table2", "result": {"per_robot": per_robot}}))
+    arms = [{"E_pa": e, "nu": nu, "Hybrid": st(2.0 + e / 1e4), "CC": st(3.0), "LSTM": st(4.0 + nu)}
+            for e in (5e3, 15e3) for nu in (0.25, 0.75)]
+    (out / "stages" / "sim_study.json").write_text(json.dumps({"stage": "sim_study", "result": {"per_arm": arms}}))
+    (out / "results.json").write_text("{}")
+
+
+def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
+    _fake_reproduce(tmp_path / "repro")
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch)
+    assert got["kind"] == "reproduce" and got["weights"] == [0.0, 0.1, 0.5]
+    assert got["best_w_of_population"] == {"alpha": 0.1, "beta": 0.5, "arm": 0.1}
+    assert got["best_w_counts"]["arm"] == {"0.0": 0, "0.1": 4, "0.5": 0}
+    # alpha0 ran only the LSTM, alpha1 both: alpha1's mean error at w = 0.1 is (3.5 + 3.3) / 2
+    assert got["error_vs_w"]["alpha"] == {"0.0": pytest.approx((3.1 + 4.2) / 2), "0.1": pytest.approx(3.4)}

@@ -128,7 +128,9 @@ def matmul_peak_gflops(n: int | None = None, repeats: int = 5, dtype=jnp.float32
     b = jax.random.normal(kb, (n, n), dtype)
     timing, _ = time_compiled(lambda x, y: x @ y, a, b, repeats=repeats)
     flops = 2.0 * n**3
-    return {"n": n, "dtype": jnp.dtype(dtype).name, "gflops": flops / timing.median_s / 1e9, **timing.as_dict()}
+    # a peak: the best of the repeats (the LSTM figures are medians, so their fraction of it is conservative)
+    return {"n": n, "dtype": jnp.dtype(dtype).name, "gflops": flops / min(timing.times_s) / 1e9,
+            "gflops_median": flops / timing.median_s / 1e9, **timing.as_dict()}
 
 
 def lstm_flops_per_step(layers: int, window: int, hidden: int, obs_dim: int = 2, act_dim: int = 2) -> int:
@@ -395,16 +397,17 @@ class TorchEagerHybrid:
         return a
 
 
-def torch_eager_throughput(setup: ClosedLoopSetup, robots: int, ticks: int) -> dict:
+def torch_eager_throughput(setup: ClosedLoopSetup, robots: int, ticks: int, threads: int = 1) -> dict:
     """Baseline (b): robot-steps/s of :class:`TorchEagerHybrid` closing the loop on the same plant, one
     robot and one tick at a time; the plant is the jitted per-robot JAX step (numpy in, numpy out). The
-    controller's share of the time is reported apart."""
+    controller's share of the time is reported apart. ``threads`` torch intra-op threads: 1 by default, the
+    fastest setting for batch-1 eager work (with 2 threads on a busy 2-core machine a tick took 5x longer)."""
     ok, reason = torch_available()
     if not ok:
         return {"available": False, "reason": reason}
     import torch
 
-    ctrl = TorchEagerHybrid(setup.lstm_config, w=setup.w)
+    ctrl = TorchEagerHybrid(setup.lstm_config, w=setup.w, threads=threads)
     ctrl.load_jax_params(setup.ctrl_params.offline)
     pop, keys, targets = _robots_and_targets(robots, ticks)
     plant = setup.plant
@@ -456,7 +459,7 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
     t_start = time.perf_counter()
 
     log("matmul peak")
-    peak = matmul_peak_gflops(512 if quick and jax.default_backend() == "cpu" else None, repeats=repeats)
+    peak = matmul_peak_gflops(None, repeats=max(repeats, 5))
     by_batch, compile_s = {}, {}
     for b in batches:
         log(f"closed loop, batch {b}")

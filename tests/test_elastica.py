@@ -1,0 +1,108 @@
+"""SoftArm (the PRB chain) against a PyElastica Cosserat rod of the same arm (jaxsoft._elastica).
+
+Runs only where PyElastica is installed (``pip install ".[elastica]"``). Short on purpose: a 20-element
+rod, a few simulated seconds; the first run also pays numba's compilation of PyElastica (about 20-40 s).
+The tolerances come from the figures measured in ``docs/elastica.md``.
+"""
+
+import math
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("elastica")
+
+import jaxsoft  # noqa: E402
+from jaxsoft._controller import HostController  # noqa: E402
+from jaxsoft._elastica import ElasticaArm, _diff_stats, import_elastica, prb_response  # noqa: E402
+from jaxsoft._kinematics import KinematicsController  # noqa: E402
+
+N_ELEMENTS = 20
+ACTION = 0.4
+
+
+def _quiet(params):
+    return params._replace(actuation_noise=jnp.asarray(0.0), sensor_noise_rad=jnp.asarray(0.0))
+
+
+@pytest.mark.parametrize("youngs_modulus", [10e3, 15e3])
+def test_static_bend_matches_tau_over_k(youngs_modulus):
+    p = jaxsoft.arm_params(youngs_modulus, 0.5)
+    rod = ElasticaArm(p, n_elements=N_ELEMENTS)
+    tau = ACTION * rod.max_torque
+    tips = rod.advance(tau, 10.0, sample_every_s=1.0)
+    tip = float(tips[-1])
+    assert abs(tips[-1] - tips[-2]) < 1e-4  # settled (measured drift over the last second: 6e-6 rad)
+
+    tau_over_k = float(tau / p.bend_stiffness)
+    inertia = math.pi * rod.radius_m**4 / 4.0
+    phi = youngs_modulus * inertia / rod.length_m / float(p.bend_stiffness) - 1.0
+    # The two known terms between the rod and tau / k: the clamped element does not bend (1 - 1/n) and
+    # k carries the Timoshenko shear factor 1 / (1 + phi) that a pure moment does not load.
+    explained = tau_over_k * (1.0 - 1.0 / N_ELEMENTS) / (1.0 + phi)
+    assert abs(tip / explained - 1.0) < 1e-4  # measured 3e-7
+    assert abs(tip / rod.discrete_static_bend(tau) - 1.0) < 1e-4
+    assert abs(tip / tau_over_k - 1.0) < 0.08  # measured -7.3 % at 20 elements (-5.7 % at 30, -3.4 % at 100)
+
+
+@pytest.fixture(scope="module")
+def rod_step_response():
+    p = jaxsoft.arm_params(10e3, 0.5)
+    rod = ElasticaArm(p, n_elements=N_ELEMENTS)
+    return p, rod.advance(ACTION * rod.max_torque, 4.0, sample_every_s=0.1)
+
+
+def test_prb_step_response_within_tolerance_of_elastica(rod_step_response):
+    p, tips = rod_step_response
+    assert tips.shape == (40,)
+    d4 = _diff_stats(prb_response(p, ACTION, 4.0, 0.1, 4), tips)
+    d2 = _diff_stats(prb_response(p, ACTION, 4.0, 0.1, 2), tips)
+    # Measured (4 links vs 20 / 30 / 100 elements): max 12.8 / 12.5 / 13.0 %, RMS 6.2 / 6.7 / 7.3 % of 2.4 rad.
+    # The 4-link chain is slower than the rod (first mode 1.10 vs 1.39 rad/s): see docs/elastica.md.
+    assert d4["max_pct_workspace"] < 15.0, d4
+    assert d4["rms_pct_workspace"] < 8.0, d4
+    # More links bring the chain closer to the rod (2 links: max 21.7 %, RMS 14.7 %).
+    assert d4["rms_rad"] < 0.6 * d2["rms_rad"], (d2, d4)
+
+
+def test_host_controller_drives_the_rod_with_one_compiled_step():
+    p = jaxsoft.arm_params(10e3, 0.5)  # actuation noise +-0.05 on
+    kin = KinematicsController(obs_dim=1, act_dim=1)
+    host = HostController(kin, kin.default_params(pos_scale=jaxsoft.ARM_WORKSPACE_RAD, pos_offset=[0.0]))
+    rod = ElasticaArm(p, n_elements=N_ELEMENTS, seed=3)
+    obs, tips, actions = rod.reset(), [], []
+    for target in (0.5, 1.0, 1.5):
+        action = host(obs, np.array([target]))
+        obs = rod.step(action)
+        assert obs.shape == (1,) and np.isfinite(obs[0])
+        tips.append(obs[0])
+        actions.append(action)
+    assert host.trace_count == 1
+    assert 0.0 < tips[0] < tips[1] < tips[2]  # positive actions bend the arm into its working space
+    # reset() rebuilds the rod and replays the noise: the same actions give the same angles.
+    rod.reset()
+    replay = [rod.step(a)[0] for a in actions]
+    np.testing.assert_allclose(replay, tips, rtol=0, atol=1e-12)
+
+
+def test_time_step_and_params_are_checked():
+    p = jaxsoft.arm_params(10e3, 0.5)
+    limit = 0.2 / N_ELEMENTS * math.sqrt(1000.0 / 10e3)
+    with pytest.raises(jaxsoft.ParameterError, match="stability limit"):
+        ElasticaArm(p, n_elements=N_ELEMENTS, dt=1.01 * limit)
+    batched = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), p)
+    with pytest.raises(jaxsoft.ParameterError, match="scalar"):
+        ElasticaArm(batched)
+    with pytest.raises(jaxsoft.ParameterError, match="n_elements"):
+        ElasticaArm(p, n_elements=3)
+    rod = ElasticaArm(_quiet(p), n_elements=N_ELEMENTS)
+    assert rod.dt < 0.3 * rod.stability_limit_s and math.isclose(rod.stability_limit_s, limit, rel_tol=1e-3)
+
+
+def test_missing_pyelastica_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "elastica", None)
+    with pytest.raises(ImportError, match=r'pip install "jaxsoft\[elastica\]"'):
+        import_elastica()

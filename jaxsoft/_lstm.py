@@ -200,7 +200,7 @@ def _net(config: LSTMConfig) -> LSTMNet:
 def init_lstm_params(config: LSTMConfig, key, norm: Normalisation | None = None) -> LSTMParams:
     """Randomly initialised weights for ``config`` (PyTorch-style uniform) and ``norm`` (identity default)."""
     x = jnp.zeros((config.window, config.features), jnp.float32)
-    variables = _net(config).init(key, x)
+    variables = jax.jit(_net(config).init)(key, x)  # one compiled call instead of one per parameter shape
     if norm is None:
         norm = Normalisation.identity(config.obs_dim, config.act_dim)
     return LSTMParams(variables=variables, norm=norm)

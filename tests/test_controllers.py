@@ -158,9 +158,10 @@ def test_host_controller_compiles_once_and_resets():
 def test_host_controller_matches_the_pure_step():
     ctrl, params = _kin("ridge")
     host = HostController(ctrl, params)
-    state = ctrl.init(params, jnp.zeros(2))
+    init, step = jitted(ctrl)
+    state = init(params, jnp.zeros(2))
     rng = np.random.default_rng(1)
     for _ in range(5):
         obs, tgt = rng.normal(size=(2, 2)).astype(np.float32) * 10
-        state, a = ctrl.step(params, state, obs, tgt)
-        np.testing.assert_allclose(host(obs, tgt), a, rtol=1e-4, atol=1e-4)  # jit vs eager float32
+        state, a = step(params, state, obs, tgt)
+        np.testing.assert_array_equal(host(obs, tgt), a)

@@ -15,7 +15,7 @@ from jaxsoft._kinematics import (
     fit_k_ridge,
 )
 
-from test_controllers_synthetic import M_MM, circle_targets, closed_loop
+from test_controllers_synthetic import M_MM, circle_targets, closed_loop, jitted
 
 K_TRUE = np.array([[0.8, 0.2], [-0.1, 0.9]], np.float32)
 
@@ -79,8 +79,8 @@ def _k_error_after(pos_scale, n_ticks=40):
     ctrl = KinematicsController(solver="iterative")
     params = ctrl.default_params(pos_scale=pos_scale)
     rng = np.random.default_rng(1)
-    state = ctrl.init(params, jnp.zeros(2))
-    step = jax.jit(ctrl.step)
+    init, step = jitted(ctrl)
+    state = init(params, jnp.zeros(2))
     x = np.zeros(2)
     for _ in range(n_ticks):
         state, a = step(params, state, jnp.asarray(x, jnp.float32), jnp.asarray(rng.uniform(-20, 20, 2), jnp.float32))
@@ -113,8 +113,8 @@ def test_bad_solver_and_parameters_are_clear_errors():
 def test_one_dof_arm_shapes():
     ctrl = KinematicsController(obs_dim=1, act_dim=1, solver="ridge")
     params = ctrl.default_params(pos_scale=1.2)
-    state = ctrl.init(params, jnp.zeros(1))
-    state, a = ctrl.step(params, state, jnp.zeros(1), jnp.array([0.6]))
+    init, step = jitted(ctrl)
+    state, a = step(params, init(params, jnp.zeros(1)), jnp.zeros(1), jnp.array([0.6]))
     assert a.shape == (1,) and state.K.shape == (1, 1)
 
 
@@ -142,15 +142,6 @@ def test_degenerate_histories_never_give_nan(solver, K, positions, const_action,
         prev_action=jnp.asarray(const_action),
         t=jnp.asarray(n_valid, jnp.int32),
     )
-    state, a = _jit_step(ctrl)(params, state, jnp.asarray(positions[-1]), jnp.asarray(target))
+    state, a = jitted(ctrl)[1](params, state, jnp.asarray(positions[-1]), jnp.asarray(target))
     assert bool(jnp.all(jnp.isfinite(a))) and float(jnp.max(jnp.abs(a))) <= 1.0
     assert bool(jnp.all(jnp.isfinite(state.K)))
-
-
-_JITTED = {}
-
-
-def _jit_step(ctrl):
-    if ctrl not in _JITTED:
-        _JITTED[ctrl] = jax.jit(ctrl.step)
-    return _JITTED[ctrl]

@@ -41,9 +41,9 @@ def test_controller_sees_exactly_the_training_windows():
     win = make_windows(SMALL, positions, actions, params.norm)
     step = jitted(ctrl)[1]
     net = _net(SMALL)
-    pred_windows = jax.vmap(lambda x: net.apply(params.variables, x))(jnp.asarray(win.x))
+    pred_windows = jax.jit(jax.vmap(lambda x: net.apply(params.variables, x)))(jnp.asarray(win.x))
     expected = np.clip(np.asarray(pred_windows) * 0.5, -1, 1)
-    state = ctrl.init(params, positions[0])
+    state = jitted(ctrl)[0](params, positions[0])
     got = []
     for t in range(12):
         state, a = step(params, state, positions[t], positions[t + 1])
@@ -75,19 +75,20 @@ def test_label_is_table1_name():
 
 
 def test_dropout_masks_rate_and_scale():
-    masks = dropout_masks
-    m = masks(jax.random.PRNGKey(0), 0.3, 64, LSTMConfig(layers=3, window=4, hidden=32))
+    cfg = LSTMConfig(layers=3, window=4, hidden=32)
+    masks = jax.jit(dropout_masks, static_argnums=(2, 3))
+    m = masks(jax.random.PRNGKey(0), 0.3, 64, cfg)
     assert m.shape == (64, 2, 4, 32)
     assert abs(float(jnp.mean(m == 0)) - 0.3) < 0.02
     np.testing.assert_allclose(np.unique(np.asarray(m)), [0.0, 1 / 0.7], rtol=1e-6)
-    assert bool(jnp.all(masks(jax.random.PRNGKey(0), 0.0, 4, SMALL) == 1.0))
+    assert bool(jnp.all(masks(jax.random.PRNGKey(1), 0.0, 64, cfg) == 1.0))  # traced rate: no recompile
 
 
 def test_gradient_matches_finite_differences_and_is_finite():
     cfg = LSTMConfig(layers=2, window=2, hidden=4)
     net = _net(cfg)
     variables = init_lstm_params(cfg, jax.random.PRNGKey(2)).variables
-    x = jax.random.normal(jax.random.PRNGKey(3), (cfg.window, cfg.features))
+    x = jnp.asarray(np.random.default_rng(3).normal(size=(cfg.window, cfg.features)), jnp.float32)
 
     @jax.jit
     def f(v):
@@ -95,10 +96,11 @@ def test_gradient_matches_finite_differences_and_is_finite():
 
     g = jax.jit(jax.grad(f))(variables)
     assert all(bool(jnp.all(jnp.isfinite(leaf))) for leaf in jax.tree_util.tree_leaves(g))
-    direction = jax.tree_util.tree_map(lambda a: jax.random.normal(jax.random.PRNGKey(4), a.shape), variables)
+    rng = np.random.default_rng(4)
+    direction = jax.tree_util.tree_map(lambda a: jnp.asarray(rng.normal(size=a.shape), a.dtype), variables)
     eps = 1e-2
-    plus = jax.tree_util.tree_map(lambda a, d: a + eps * d, variables, direction)
-    minus = jax.tree_util.tree_map(lambda a, d: a - eps * d, variables, direction)
-    fd = (f(plus) - f(minus)) / (2 * eps)
-    analytic = sum(jnp.sum(a * d) for a, d in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(direction)))
+    shift = jax.jit(lambda v, d, e: jax.tree_util.tree_map(lambda a, b: a + e * b, v, d))
+    fd = (f(shift(variables, direction, eps)) - f(shift(variables, direction, -eps))) / (2 * eps)
+    dot = jax.jit(lambda a, b: sum(jnp.sum(x * y) for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b))))
+    analytic = dot(g, direction)
     np.testing.assert_allclose(float(fd), float(analytic), rtol=2e-2, atol=1e-4)

@@ -94,6 +94,9 @@ class SimStudyConfig:
         identify: settings of the CC identification.
         integral_gains: the grid of ``I / max_torque`` (1 / (rad s)) searched on the nominal arm.
         chunk: closed-loop runs per compiled call.
+        diagnostics: also run, on trial 0 of every arm, the CC with the integral gains
+            ``diag_integral_gains`` and the hybrid with the weights ``diag_w``, and all three controllers on
+            the nominal arm without actuation noise. They explain the result; nothing is chosen from them.
     """
 
     n_data: int = 1000
@@ -111,6 +114,9 @@ class SimStudyConfig:
     identify: IdentifyConfig = IdentifyConfig()
     integral_gains: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
     chunk: int = 48
+    diagnostics: bool = True
+    diag_integral_gains: tuple[float, ...] = (0.1, 0.3, 1.0)
+    diag_w: tuple[float, ...] = (0.3, 0.5, 1.0)
 
     @classmethod
     def quick(cls) -> "SimStudyConfig":
@@ -124,6 +130,7 @@ class SimStudyConfig:
             train_lr=1e-2,
             integral_gains=(0.0, 0.05, 0.2, 0.5),
             chunk=16,
+            diagnostics=False,
         )
 
 
@@ -196,6 +203,17 @@ class _Runner:
         return jax.tree_util.tree_map(lambda x: x[:n], res)
 
 
+def _summary(errors) -> dict:
+    """Mean and std (%) over every step of the runs ``errors (runs, T)`` whose steps are all finite, and
+    the number of runs left out because the plant diverged (a non-finite angle)."""
+    errors = np.asarray(errors, np.float64).reshape(-1, np.shape(errors)[-1])
+    ok = np.all(np.isfinite(errors), axis=1)
+    if not ok.any():
+        return {"mean": float("nan"), "std": float("nan"), "diverged_runs": int(errors.shape[0])}
+    sm = summarise(errors[ok])
+    return {"mean": sm["mean"], "std": sm["std"], "diverged_runs": int((~ok).sum())}
+
+
 def _stack_cc(p: CCParams, n: int) -> CCParams:
     return CCParams(*(jnp.broadcast_to(jnp.asarray(v), (n,)) for v in p))
 
@@ -263,7 +281,9 @@ def run_sim_study(
         config: overrides ``quick``.
     Returns:
         ``{"Hybrid": {"mean", "std"}, "CC": {...}, "LSTM": {...}`` (percent of 2.4 rad), ``"per_arm"``
-        (list of ``{"E_pa", "nu", "Hybrid", "CC", "LSTM"}``), ``"paper"``, ``"definition"``, ``"config"``
+        (list of ``{"E_pa", "nu", "stiffness_ratio_to_nominal", "Hybrid", "CC", "LSTM"}``), ``"diverged_runs"``
+        per controller (runs whose plant went non-finite, left out of the figures), ``"diagnostics"``
+        (see :class:`SimStudyConfig`; empty in the quick run), ``"paper"``, ``"definition"``, ``"config"``
         (protocol, identified ``B, C, K``, chosen ``I``, the tuning grid's errors, LSTM training summary,
         timings) and ``"figure"`` (path or ``None``).
     """
@@ -323,50 +343,90 @@ def run_sim_study(
     arms_tune = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n_tune,)), nominal)
     res = runner(arms_tune, cc_rows, np.ones(n_tune, bool), np.full(n_tune, cfg.w), np.broadcast_to(tg_tune, (n_tune,) + tg_tune.shape), keys)
     err_tune = step_errors_pct(res.true_positions, tg_tune[None]).reshape(len(gains), -1).mean(axis=1)
-    best = int(np.argmin(err_tune))
+    best = int(np.argmin(np.where(np.isfinite(err_tune), err_tune, np.inf)))  # a diverged gain never wins
     i_gain = float(gains[best] * max_torque)
     lap("tune_cc", t0)
 
-    # 5. the test on the arms
+    # 5. the test on the arms (and, in the full run, diagnostics that explain it; never used to tune)
     t0 = time.perf_counter()
     grid, e_all, nu_all = arm_grid()
     arm_idx = np.asarray(cfg.arms, int)
     n_arms, n_tr, n_c = len(arm_idx), cfg.n_trials, len(CONTROLLERS)
-    # rows ordered (arm, trial, controller)
-    a_rows = np.repeat(arm_idx, n_tr * n_c)
-    t_rows = np.tile(np.repeat(np.arange(n_tr), n_c), n_arms)
-    c_rows = np.tile(np.arange(n_c), n_arms * n_tr)
-    n_rows = len(a_rows)
     trial_keys = np.asarray(jax.random.split(k_test, n_arms * n_tr)).reshape(n_arms, n_tr, -1)
-    keys = trial_keys[np.repeat(np.arange(n_arms), n_tr * n_c), t_rows]
-    use_cc = c_rows == CONTROLLERS.index("CC")
-    w_rows = np.where(c_rows == CONTROLLERS.index("LSTM"), 0.0, cfg.w)
-    cc_test = _stack_cc(cc_params(model, i_gain, max_torque, cfg.period_s), n_rows)
+    rows = {"arm": [], "key": [], "use_cc": [], "w": [], "gain": [], "noise": []}
+
+    def add(arm_pos, trial, controller, gain=i_gain / max_torque, w=cfg.w, noise=None):
+        rows["arm"].append(arm_idx[arm_pos])
+        rows["key"].append(trial_keys[arm_pos, trial])
+        rows["use_cc"].append(controller == "CC")
+        rows["w"].append(0.0 if controller == "LSTM" else w)
+        rows["gain"].append(gain)
+        rows["noise"].append(float(nominal.actuation_noise) if noise is None else noise)
+
+    for i in range(n_arms):  # rows ordered (arm, trial, controller)
+        for t in range(n_tr):
+            for name in CONTROLLERS:
+                add(i, t, name)
+    n_main = len(rows["arm"])
+    diag = []  # (label, value, controller, first row, number of rows)
+    if cfg.diagnostics:
+        for g in cfg.diag_integral_gains:
+            diag.append(("integral_gain_per_max_torque", g, "CC", len(rows["arm"]), n_arms))
+            for i in range(n_arms):
+                add(i, 0, "CC", gain=g)
+        for w in cfg.diag_w:
+            diag.append(("w", w, "Hybrid", len(rows["arm"]), n_arms))
+            for i in range(n_arms):
+                add(i, 0, "Hybrid", w=w)
+        nom_pos = int(np.flatnonzero((e_all[arm_idx] == 10e3) & (nu_all[arm_idx] == 0.5))[0]) if np.any(
+            (e_all[arm_idx] == 10e3) & (nu_all[arm_idx] == 0.5)) else None
+        if nom_pos is not None:
+            for name in CONTROLLERS:
+                diag.append(("noise_free_nominal", 0.0, name, len(rows["arm"]), 1))
+                add(nom_pos, 0, name, noise=0.0)
+    n_rows = len(rows["arm"])
+    a_rows = np.asarray(rows["arm"])
+    arms_rows = _index(grid, a_rows)._replace(actuation_noise=jnp.asarray(rows["noise"], jnp.float32))
+    cc_test = _stack_cc(cc_params(model, i_gain, max_torque, cfg.period_s), n_rows)._replace(
+        integral_gain=jnp.asarray(np.asarray(rows["gain"]) * max_torque, jnp.float32))
     tg = test_trajectory(cfg.n_steps)
-    res = runner(_index(grid, a_rows), cc_test, use_cc, w_rows, np.broadcast_to(tg, (n_rows,) + tg.shape), keys)
-    q = np.asarray(res.true_positions)[..., 0].reshape(n_arms, n_tr, n_c, -1)
-    err = step_errors_pct(np.asarray(res.true_positions), tg[None]).reshape(n_arms, n_tr, n_c, -1)
+    res = runner(arms_rows, cc_test, np.asarray(rows["use_cc"]), np.asarray(rows["w"]),
+                 np.broadcast_to(tg, (n_rows,) + tg.shape), np.stack(rows["key"]))
+    err_all = step_errors_pct(np.asarray(res.true_positions), tg[None])
+    q = np.asarray(res.true_positions)[:n_main, :, 0].reshape(n_arms, n_tr, n_c, -1)
+    err = err_all[:n_main].reshape(n_arms, n_tr, n_c, -1)
+    diagnostics: dict[str, Any] = {}
+    for label, value, name, start, count in diag:
+        e = err_all[start : start + count]
+        entry = {"controller": name, **_summary(e), "per_arm_mean": [float(x) for x in e.mean(axis=1)]}
+        if label == "noise_free_nominal":
+            diagnostics.setdefault(label, {})[name] = _summary(e)
+        else:
+            diagnostics.setdefault(label, {})[f"{value:g}"] = entry
     lap("test", t0)
 
     out: dict[str, Any] = {}
     for c, name in enumerate(CONTROLLERS):
-        s = summarise(err[:, :, c])
-        out[name] = {"mean": s["mean"], "std": s["std"]}
+        sm = _summary(err[:, :, c].reshape(n_arms * n_tr, -1))
+        out[name] = {"mean": sm["mean"], "std": sm["std"]}
+        out.setdefault("diverged_runs", {})[name] = sm["diverged_runs"]
     per_arm = []
     for i, a in enumerate(arm_idx):
-        row = {"E_pa": float(e_all[a]), "nu": float(nu_all[a])}
+        row = {"E_pa": float(e_all[a]), "nu": float(nu_all[a]),
+               "stiffness_ratio_to_nominal": float(grid.bend_stiffness[a] / nominal.bend_stiffness)}
         for c, name in enumerate(CONTROLLERS):
-            s = summarise(err[i, :, c])
-            row[name] = {"mean": s["mean"], "std": s["std"]}
+            sm = _summary(err[i, :, c])
+            row[name] = {"mean": sm["mean"], "std": sm["std"]}
         per_arm.append(row)
     out["per_arm"] = per_arm
     out["paper"] = {k: {"mean": m, "std": s} for k, (m, s) in PAPER_SIM_STUDY.items()}
     out["definition"] = ARM_ERROR_DEFINITION
+    out["diagnostics"] = diagnostics
 
     figure = None
     if out_dir is not None:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
-        figure = str(_plot(Path(out_dir) / "sim_study.png", tg, {n: q[:, :, c] for c, n in enumerate(CONTROLLERS) if n != "LSTM"}, e_all[arm_idx], nu_all[arm_idx]))
+        figure = str(_plot(Path(out_dir) / "sim_study.png", tg, {n: q[:, :, CONTROLLERS.index(n)] for n in ("Hybrid", "CC")}, e_all[arm_idx], nu_all[arm_idx]))
     out["figure"] = figure
     timing["total"] = round(time.perf_counter() - t_start, 2)
     out["config"] = {

@@ -16,7 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--patience", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoints", default=None, help="directory to save each configuration's checkpoint")
-    parser.add_argument("--no-vmap", action="store_true", help="train every configuration on its own")
+    parser.add_argument("--vmap", choices=("auto", "yes", "no"), default="auto",
+                        help="train equal-shape configurations together (auto: only on an accelerator)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         ds = load_dataset(args.data, expected_dims=(2, 2))
         tc = TrainConfig(max_epochs=args.max_epochs, patience=args.patience, seed=args.seed)
-        results, timing = run_table1(ds.positions, ds.actions, tc, vmap=not args.no_vmap,
+        results, timing = run_table1(ds.positions, ds.actions, tc, vmap={"auto": None, "yes": True, "no": False}[args.vmap],
                                      progress=not args.no_progress)
     except JaxsoftError as exc:
         raise CLIError(str(exc)) from None

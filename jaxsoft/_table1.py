@@ -2,7 +2,9 @@
 
 The five configurations are trained on one dataset with the same split, optimiser and seed.
 Configurations of equal shape (here 4-10-128-0.1 and 4-10-128-0.3, which differ only in dropout) can be
-trained together, vmapped over a model axis (``vmap=True``); each keeps its own early stopping. The test
+trained together, vmapped over a model axis (``vmap=True``); each keeps its own early stopping. On the
+2-core CPU this is no faster (``benchmarks/bench_train_vmap.py``: 0.99x per epoch pair, and the pair then
+runs until the later of the two stops), so the default ``vmap=None`` vmaps only on an accelerator. The test
 error is :data:`jaxsoft._train.TEST_ERROR_DEFINITION`; the paper does not define its figure, so the
 columns are comparable in ranking, not necessarily in value.
 """
@@ -12,6 +14,8 @@ from __future__ import annotations
 import dataclasses
 import time
 from typing import Sequence
+
+import jax
 
 from ._lstm import LSTMConfig
 from ._train import TEST_ERROR_DEFINITION, TrainConfig, TrainResult, train_lstm_group
@@ -46,15 +50,18 @@ def run_table1(
     train_config: TrainConfig = TrainConfig(),
     *,
     configs: Sequence[LSTMConfig] = TABLE1_CONFIGS,
-    vmap: bool = True,
+    vmap: bool | None = None,
     progress: bool = True,
 ) -> tuple[list[TrainResult], dict]:
     """Train every configuration; returns the results (in ``configs`` order) and timing info.
 
     Args:
         positions: ``(T + 1, obs)`` mm; actions: ``(T, act)``.
-        vmap: train configurations differing only in dropout together.
+        vmap: train configurations differing only in dropout together; ``None``: only when JAX's
+            default backend is not the CPU.
     """
+    if vmap is None:
+        vmap = jax.default_backend() != "cpu"
     results: list[TrainResult | None] = [None] * len(configs)
     group_times = []
     t0 = time.perf_counter()

@@ -109,3 +109,19 @@ def test_checkpoint_errors(trained, tmp_path):
     save_checkpoint(tmp_path / "lie.msgpack", dataclasses.replace(TINY, hidden=8), trained.params)
     with pytest.raises(CheckpointError, match="weights do not match config"):
         load_checkpoint(tmp_path / "lie.msgpack")
+
+
+def test_table1_runner_and_markdown(trained, run):
+    from jaxsoft._table1 import PAPER_TABLE1_PCT, TABLE1_CONFIGS, format_table1, run_table1
+
+    assert [c.label for c in TABLE1_CONFIGS] == list(PAPER_TABLE1_PCT)
+    actions, positions = run
+    results, timing = run_table1(positions, actions, TC, configs=[TINY], vmap=False, progress=False)
+    assert results[0].test_error_pct == trained.test_error_pct  # same seed, same compiled epoch
+    assert timing["vmap"] is False and len(timing["groups"]) == 1
+    text = format_table1([trained, dataclasses.replace(trained, config=TABLE1_CONFIGS[0], test_error_pct=99.0)],
+                         {"robot": "alpha0", "n_samples": 900}, timing)
+    rows = [line for line in text.splitlines() if line.startswith("| 1-3-16-0.1") or line.startswith("| 4-10-128")]
+    assert rows[0].split("|")[2].strip() == f"**{trained.test_error_pct:.2f}**"  # the best is bold
+    assert rows[0].split("|")[4].strip() == "-" and rows[1].split("|")[4].strip() == "1.84"
+    assert "divided by the actuation range 2" in text and "robot alpha0" in text

@@ -75,11 +75,12 @@ def main() -> None:
     result = train_lstm(config, positions, actions, TrainConfig(max_epochs=args.max_epochs, seed=args.seed))
     wall = time.perf_counter() - t0
     baseline_after = _matmul_gflops()
-    epoch_times = []  # derive from the history: the trainer records the loop time only
     n_train = result.split_sizes[0]
     flops_epoch = (n_train // 64) * 64 * _train_flops_per_sample(config.layers, config.window, config.hidden,
                                                                  config.features)
-    per_epoch = (result.train_time_s - result.compile_time_s) / max(result.epochs_run, 1)
+    epoch_times = [h["time_s"] for h in result.history if "time_s" in h]
+    # Median epoch time (the first epoch, which compiles, is an outlier the median ignores).
+    per_epoch = float(np.median(epoch_times)) if epoch_times else result.train_time_s / max(result.epochs_run, 1)
     baseline = float(np.median([baseline_before, baseline_after]))
     out = {
         "benchmark": "train_to_early_stopping",
@@ -91,7 +92,8 @@ def main() -> None:
         "epochs_run": result.epochs_run,
         "best_epoch": result.best_epoch,
         "stopped_early": result.stopped_early,
-        "s_per_epoch": round(per_epoch, 3),
+        "median_s_per_epoch": round(per_epoch, 3),
+        "first_epoch_s": round(epoch_times[0], 2) if epoch_times else None,
         "test_error_pct": round(result.test_error_pct, 3),
         "test_error_definition": TEST_ERROR_DEFINITION,
         "goal_s": 180,
@@ -106,7 +108,6 @@ def main() -> None:
         "machine": platform.processor() or platform.machine(),
         "jax": jax.__version__,
     }
-    del epoch_times
     text = json.dumps(out, indent=2)
     print(text)
     if args.out:

@@ -138,7 +138,8 @@ class TrainResult:
     Attributes:
         config: the LSTM configuration.
         params: weights of the best validation epoch, with the training split's normalisation.
-        history: per epoch ``{"epoch", "train_loss", "val_loss"}`` (normalised MSE).
+        history: per epoch ``{"epoch", "train_loss", "val_loss", "time_s"}`` (normalised MSE; wall time
+            of the epoch, the first one including compilation).
         best_epoch: epoch (1-based) of the best validation loss.
         epochs_run: epochs trained before early stopping (or ``max_epochs``).
         stopped_early: whether patience ran out (otherwise ``max_epochs`` was reached).
@@ -351,7 +352,8 @@ def train_lstm_group(
         for m in range(M):
             if not active[m]:
                 continue
-            histories[m].append({"epoch": ep, "train_loss": float(train_loss[m]), "val_loss": float(val[m])})
+            histories[m].append({"epoch": ep, "train_loss": float(train_loss[m]), "val_loss": float(val[m]),
+                                 "time_s": round(epoch_times[-1], 4)})
             if improved[m]:
                 best_val[m], best_epoch[m], since_best[m] = val[m], ep, 0
             else:

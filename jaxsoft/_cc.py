@@ -267,7 +267,7 @@ def identify_cc(
         :class:`IdentifyResult`.
     Raises:
         DatasetError: wrong shapes, non-finite values, fewer samples than one window.
-        ParameterError: non-positive ``max_torque``, ``period_s`` or initial guess.
+        ParameterError: non-positive ``max_torque``, ``period_s`` or initial guess; a fit that diverged.
     """
     for name, v in (("max_torque", max_torque), ("period_s", period_s)):
         if not (np.isfinite(v) and v > 0):
@@ -290,6 +290,11 @@ def identify_cc(
         n_substeps=config.n_substeps,
     )
     losses = np.asarray(losses)
+    if not (np.all(np.isfinite(np.asarray(model))) and np.isfinite(losses[-1])):
+        raise ParameterError(
+            "the CC identification diverged (non-finite loss: the fitted C / B left the integrator's stable "
+            "range); lower IdentifyConfig.lr or raise IdentifyConfig.n_substeps"
+        )
     return IdentifyResult(
         model=CCModel(*(float(v) for v in model)),
         rmse_rad=float(np.sqrt(losses[-1])),

@@ -128,8 +128,8 @@ class ReproduceConfig:
     def quick_config(cls, **overrides) -> "ReproduceConfig":
         base = dict(
             quick=True, n_samples=1200, lstm="1-10-32-0.1", max_epochs=3,
-            # One shape, five dropout rates: trained together in one vmapped group (one compilation).
-            table1_configs=("1-10-16-0.1", "1-10-16-0", "1-10-16-0.2", "1-10-16-0.3", "1-10-16-0.5"),
+            # One shape, five dropout rates (between the two layers): one vmapped group, one compilation.
+            table1_configs=("2-10-16-0.1", "2-10-16-0", "2-10-16-0.2", "2-10-16-0.3", "2-10-16-0.5"),
             table1_max_epochs=1, table1_samples=1200, trials=1, calib_workspace_samples=2000,
             calib_compare_steps=300,
         )
@@ -664,6 +664,10 @@ def _pm(d) -> str:
     return f"{m:.1f} +- {s:.1f}"
 
 
+def _pct(d) -> str:
+    return "-" if not isinstance(d, dict) or d.get("mean") is None else f"{d['mean']:.2f}"
+
+
 def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> str:
     from ._calibrate import WORKSPACE_MM
     from ._metrics import ARM_ERROR_DEFINITION, ERROR_DEFINITION
@@ -761,6 +765,8 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
         L += ["", "4Hz / 2.5Hz: control period 0.25 s / 0.4 s with the LSTM trained at 0.3 s; 300 / 500 steps: the "
               "same paths discretised into 300 / 500 targets at 0.3 s. Hybrid w = 0.1, beta3 w = 0.5 (as in Table 2). "
               "Figure: `table3.png`.", ""]
+        if t2:
+            L += [_table3_discussion(t2, t3, c), ""]
     t4 = stages.get("table4", {})
     if t4:
         L += ["## Table 4: kinematics only (w = 1) from the switch step (alpha1, trajectory B)", "",
@@ -768,16 +774,29 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
         for k, v in t4["details"].items():
             ba = t4["before_after_switch_mean_pct"][k]
             L.append(f"| {k} | {_pm(v)} | {_pm(PAPER['table4'][k])} | {ba['before']:.1f} / {ba['after']:.1f} |")
-        L += ["", f"Hybrid alone on alpha1, B: ours {_pm(t4['hybrid_alpha1_B'])}, paper 4.1. Figure: `table4.png`.", ""]
+        L += ["", f"Hybrid alone on alpha1, B: ours {_pm(t4['hybrid_alpha1_B'])}, paper 4.1. Figure: `table4.png`.", "",
+              _table4_discussion(t4), ""]
     sim = stages.get("sim_study", {})
     L += ["## Simulation study: hybrid vs CC on 25 1-DOF arms", ""]
     if sim.get("available"):
         L += ["| controller | ours (%) | paper (%) |", "| --- | --- | --- |"]
         for k in ("Hybrid", "CC"):
             L.append(f"| {k} | {_pm(sim.get(k))} | {_pm(PAPER['sim_study'][k])} |")
-        extra = {k: v for k, v in sim.items() if k not in ("Hybrid", "CC", "available")}
-        if extra:
-            L += ["", "Details:", "", "```json", json.dumps(extra, indent=1, default=str)[:4000], "```"]
+        for k in ("LSTM",):
+            if isinstance(sim.get(k), dict) and "mean" in sim[k]:
+                L.append(f"| {k} (offline only) | {_pm(sim[k])} | - |")
+        per_arm = sim.get("per_arm")
+        if isinstance(per_arm, list) and per_arm and isinstance(per_arm[0], dict):
+            L += ["", "Per arm (mean error %):", "", "| E (kPa) | nu | Hybrid | CC |", "| --- | --- | --- | --- |"]
+            for a in per_arm:
+                e = a.get("E_pa")
+                L.append(f"| {'-' if e is None else f'{e / 1e3:g}'} | {a.get('nu', '-')} | "
+                         f"{_pct(a.get('Hybrid'))} | "
+                         f"{_pct(a.get('CC'))} |")
+        scalars = {k: v for k, v in sim.items() if k not in ("Hybrid", "CC", "LSTM", "available", "per_arm")
+                   and not isinstance(v, list)}
+        if scalars:
+            L += ["", "Details:", "", "```json", json.dumps(scalars, indent=1, default=str)[:3000], "```"]
         L.append("")
     else:
         L += [f"Not available in this installation: {sim.get('reason', 'stage not run')}.", ""]
@@ -790,7 +809,9 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
             st = timing["stages"][name]
             cpu = "-" if st.get("cpu_s") is None else f"{st['cpu_s']:.1f}"
             L.append(f"| {name} | {st['wall_s']:.1f} | {cpu} | {'yes' if st['cached'] else 'no'} |")
-    L += ["", f"Total wall time of this invocation: {timing.get('total_s', 0):.1f} s on {platform.machine()} "
+    total_stages = sum(st["wall_s"] for st in timing.get("stages", {}).values())
+    L += ["", f"Sum of the stage wall times (as computed): {total_stages:.1f} s. "
+          f"Wall time of this invocation: {timing.get('total_s', 0):.1f} s on {platform.machine()} "
           f"({os.cpu_count()} CPU cores, 1-minute load average {timing.get('load_average_1min_at_end')} at the end), Python {sys.version.split()[0]}. Cached stages show the wall time of the "
           "run that computed them. The `table2` stage includes every closed loop at the training period "
           "(Table 3's 300/500-target runs and Table 4's runs too).", ""]
@@ -813,9 +834,77 @@ def _table2_discussion(t2: dict) -> str:
         )
     mism = d["beta*-LSTM"]["A"]["mean"] / max(d["alpha0-LSTM"]["A"]["mean"], 1e-9)
     lines.append(f"The LSTM's error on beta* is {mism:.1f}x its error on alpha0 (trajectory A; paper: "
-                 f"{6.8 / 3.4:.1f}x). The bias columns above show how much of the error is a steady offset "
-                 "(which an online correction can remove) and how far the blend moves the actions.")
+                 f"{6.8 / 3.4:.1f}x).")
+    red = lambda a, b: 100 * (1 - b / a) if a > 0 else float("nan")  # noqa: E731
+    lines.append(
+        f"Relative reduction by the hybrid, A / B: alpha* {red(d['alpha*-LSTM']['A']['mean'], d['alpha*-Hybrid']['A']['mean']):.0f} / "
+        f"{red(d['alpha*-LSTM']['B']['mean'], d['alpha*-Hybrid']['B']['mean']):.0f} %, beta* "
+        f"{red(d['beta*-LSTM']['A']['mean'], d['beta*-Hybrid']['A']['mean']):.0f} / "
+        f"{red(d['beta*-LSTM']['B']['mean'], d['beta*-Hybrid']['B']['mean']):.0f} % (paper: alpha* 23 / 24 %, "
+        "beta* 37 / 40 %).")
+    diag = t2.get("diagnostics", {})
+    if diag:
+        small = [v["mean_abs_action_change"] for k, v in diag.items() if not k.startswith("beta3")]
+        b3 = [v["mean_abs_action_change"] for k, v in diag.items() if k.startswith("beta3")]
+        ratio = lambda pred: np.mean([np.linalg.norm(v["hybrid_bias_mm"]) / max(np.linalg.norm(v["lstm_bias_mm"]), 1e-9)  # noqa: E731
+                                      for k, v in diag.items() if pred(k)])
+        lines.append(
+            f"Measured: with w = 0.1 the blend moves the LSTM's action by {np.mean(small):.4f} on average (actions "
+            f"in [-1, 1]) and leaves {100 * ratio(lambda k: not k.startswith('beta3')):.0f} % of the LSTM's steady "
+            f"offset (bias columns); with w = 0.5 on beta3 it moves it by {np.mean(b3):.3f} and leaves "
+            f"{100 * ratio(lambda k: k.startswith('beta3')):.0f} % of the offset. Our alpha0-LSTM error is below the "
+            "paper's: the simulated alpha0 is the LSTM's own training robot with little noise (0.005 bar "
+            "actuation, 0.25 mm RMS tracker) and no hysteresis or drift, so the offline model fits it closely; "
+            "the error that remains on alpha* and beta* is mostly the steady offset caused by the robots' "
+            "different chamber gains and stiffness.")
     return " ".join(lines)
+
+
+def _plant_time_constants() -> str:
+    from ._robots import ROBOT_NAMES, named_robot
+
+    taus = np.concatenate([np.asarray(named_robot(n).chamber_tau_s) for n in ROBOT_NAMES])
+    delays = np.asarray([float(named_robot(n).delay_s) for n in ROBOT_NAMES])
+    return (f"chamber pressure time constants {taus.min():.3f}-{taus.max():.3f} s and transport delays "
+            f"{delays.min():.3f}-{delays.max():.3f} s over the seven robots")
+
+
+def _table3_discussion(t2: dict, t3: dict, c: ReproduceConfig) -> str:
+    from ._trajectories import trajectory
+
+    d2, d3 = t2["details"], t3["details"]
+    diffs = []
+    for k, v in d3.items():
+        base = d2["alpha*-Hybrid" if k.startswith("alpha") else "beta*-Hybrid"]
+        for traj in ("A", "B"):
+            diffs.append(abs(v[traj]["mean"] - base[traj]["mean"]))
+    step_mm = {n: float(np.linalg.norm(np.diff(trajectory(n, c.n_targets), axis=0), axis=1).mean()) for n in "AB"}
+    return (
+        f"**Comparison with the paper.** Changing the control period (0.25 / 0.4 s) or the number of targets "
+        f"(300 / 500) changes our hybrid's error by at most {max(diffs):.2f} percentage points from Table 2's "
+        f"(the paper: up to about 1.3 points). The simulated plant is nearly quasi-static at these rates: "
+        f"{_plant_time_constants()}, so a held action has almost settled within 0.25 s, and the targets move "
+        f"only {step_mm['A']:.2f} mm (A) / {step_mm['B']:.2f} mm (B) per tick at {c.n_targets} targets, so the "
+        "lag left at the end of a tick is a small part of the error, which is dominated by the LSTM's offset on "
+        "the mismatched robots (the bias columns of Table 2). The physical robot's slower, hysteretic response "
+        "makes its error depend on the rate; ours barely does."
+    )
+
+
+def _table4_discussion(t4: dict) -> str:
+    ba = t4["before_after_switch_mean_pct"]
+    hyb = t4["hybrid_alpha1_B"]["mean"]
+    after = [v["after"] for v in ba.values()]
+    return (
+        f"**Comparison with the paper.** On the simulated alpha1 the kinematics controller alone does not "
+        f"oscillate: after the switch its error is {min(after):.2f}-{max(after):.2f} %, against "
+        f"{hyb:.2f} % for the hybrid over the whole path, so an earlier switch gives a *lower* error, the "
+        "opposite of the paper (8.7 % from step 100, oscillation after turns). The simulated plant is smooth, "
+        f"free of hysteresis and friction and nearly quasi-static over a period ({_plant_time_constants()}), "
+        "so the linear 2x2 map refitted every tick on the last 5 (position, action) pairs is an accurate local "
+        "model along the whole path, turns included. The paper's rig has unmodelled dynamics this simulation "
+        "does not have."
+    )
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -872,7 +961,8 @@ def reproduce(
         log(f"[{i}/{len(STAGES)}] {name}: done in {wall:.1f} s (CPU time of this process {cpu:.1f} s)")
     timing["total_s"] = time.perf_counter() - t_start
     flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
-    flat_timing["total"] = timing["total_s"]
+    flat_timing["total"] = float(sum(v["wall_s"] for v in timing["stages"].values()))
+    flat_timing["this_invocation"] = timing["total_s"]
     try:
         load = os.getloadavg()[0]
     except OSError:

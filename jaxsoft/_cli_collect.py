@@ -19,11 +19,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bound on the change of each actuation value between steps (default 0.1)")
 
 
+def _plant_and_params(robot: str, period_s: float):
+    """The simulated robot ``robot`` at control period ``period_s`` (a seam for tests)."""
+    from ._pneumatic import FourChamberRobot
+    from ._robots import named_robot
+
+    return FourChamberRobot(period_s=period_s), named_robot(robot)
+
+
 def run(args: argparse.Namespace) -> int:
     from ._collect import collect_to_file
     from ._errors import JaxsoftError
-    from ._pneumatic import FourChamberRobot
-    from ._robots import named_robot
 
     if args.samples < 1:
         raise CLIError(f"--samples must be >= 1, got {args.samples}")
@@ -31,8 +37,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--out must name a .npz file, got {args.out!r}")
     t0 = time.perf_counter()
     try:
-        plant = FourChamberRobot(period_s=args.period)
-        params = named_robot(args.robot)
+        plant, params = _plant_and_params(args.robot, args.period)
         meta = collect_to_file(args.out, plant, params, robot=args.robot, seed=args.seed,
                                n_samples=args.samples, max_delta=args.max_delta)
     except JaxsoftError as exc:

@@ -136,7 +136,7 @@ def test_negative_switch_step_is_an_error():
 
 
 def test_host_controller_compiles_once_and_resets():
-    ctrl, params = _hybrid()
+    ctrl, params = _kin("ridge")
     host = HostController(ctrl, params)
     rng = np.random.default_rng(0)
     first = [host(rng.normal(size=2), rng.normal(size=2)) for _ in range(3)]

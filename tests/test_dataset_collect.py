@@ -67,7 +67,17 @@ def test_collect_batch_vmaps_over_robots():
     assert not np.allclose(own[0], own[1])
 
 
-def test_cli_collect_writes_a_valid_dataset_from_the_real_plant(tmp_path, capsys):
+def test_cli_collect_writes_a_valid_dataset(tmp_path, capsys, monkeypatch):
+    """The CLI path end to end on the cheap stand-in plant (the real plant's rollout is tested with the plants)."""
+    import jaxsoft._cli_collect as cli_collect
+
+    real = cli_collect._plant_and_params
+
+    def fake(robot, period_s):
+        real(robot, period_s)  # keeps the real validation of the robot name and period
+        return LinearLagPlant(period_s=period_s), {"gain": jnp.array(25.0)}
+
+    monkeypatch.setattr(cli_collect, "_plant_and_params", fake)
     out = tmp_path / "a0.npz"
     rc = main(["collect", "--robot", "alpha0", "--samples", "30", "--out", str(out), "--seed", "4"])
     assert rc == 0
@@ -75,7 +85,7 @@ def test_cli_collect_writes_a_valid_dataset_from_the_real_plant(tmp_path, capsys
     assert summary["n_samples"] == 30
     ds = load_dataset(out, expected_robot="alpha0", expected_period_s=0.3, expected_dims=(2, 2))
     assert ds.metadata["seed"] == 4 and ds.metadata["max_delta"] == 0.1
-    assert np.all(np.abs(ds.positions) < 40.0)  # inside the ~61 mm working space, in mm
+    assert np.all(np.abs(ds.positions) < 30.0)  # the stand-in's reach: gain 25 mm plus noise
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ from jaxsoft._controller import Controller, HostController
 from jaxsoft._errors import ParameterError
 from jaxsoft._hybrid import HybridController, HybridParams
 from jaxsoft._kinematics import KinematicsController
-from jaxsoft._lstm import LSTMConfig, LSTMController, init_lstm_params
+from jaxsoft._lstm import LSTMController, init_lstm_params
 
 from test_controllers_synthetic import SMALL_LSTM, circle_targets, closed_loop, jitted
 

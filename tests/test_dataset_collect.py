@@ -8,7 +8,7 @@ import pytest
 
 from jaxsoft._collect import collect, collect_batch
 from jaxsoft._dataset import load_dataset
-from jaxsoft.cli import CLIError, main
+from jaxsoft.cli import main
 
 
 @dataclasses.dataclass(frozen=True)

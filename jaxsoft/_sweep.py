@@ -233,6 +233,9 @@ class SweepConfig:
                         err(name, "a (low, high) range for uniform sampling", v)
                 if self.variants == 0:
                     raise ConfigError("the arm sweep has no arms: uniform sampling needs --variants N (N >= 1)")
+            elif self.variants:
+                err("variants", "0 for an arm grid (the grid fixes the arms; --variants goes with "
+                    "--arm-sampling uniform)", self.variants)
         if not isinstance(self.lstm, dict) or not ({"checkpoint", "sha256"} <= set(self.lstm)
                                                    or {"random_init", "seed"} <= set(self.lstm)):
             err("lstm", "{'checkpoint': path, 'sha256': digest} or {'random_init': 'L-W-H', 'seed': s}", self.lstm)
@@ -736,10 +739,11 @@ def run_sweep(
     manifest_path = out_dir / "manifest.json"
     if manifest_path.exists():
         _check_resume(out_dir, config)
-    elif writer:
+    if writer:
         try:
             (out_dir / "chunks").mkdir(parents=True, exist_ok=True)
-            _write(manifest_path, (json.dumps(_manifest(config, population, n_chunks), indent=2) + "\n").encode())
+            if not manifest_path.exists():
+                _write(manifest_path, (json.dumps(_manifest(config, population, n_chunks), indent=2) + "\n").encode())
         except OSError as exc:
             raise _disk_error(exc, "manifest.json", out_dir, 0) from None
     done = [i for i in range(n_chunks) if chunk_done(out_dir, i, config.config_hash)]

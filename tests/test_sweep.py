@@ -84,6 +84,8 @@ def test_config_rejects_zero_variants_and_bad_fields():
         SweepConfig(variants=1, controller="lstm", weights=(0.5,))
     with pytest.raises(ConfigError, match="no arms"):
         SweepConfig(plant="arm", period_s=1.0)
+    with pytest.raises(ConfigError, match="--arm-sampling uniform"):
+        SweepConfig(plant="arm", period_s=1.0, arm_e_pa=(5e3,), arm_nu=(0.5,), variants=3)
 
 
 def test_config_hash_tracks_every_field_and_checkpoint_content():

@@ -83,3 +83,17 @@ def test_user_errors(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "table9"]) == 2
     assert "table9" in capsys.readouterr().err
     assert main(["reproduce", "--out", str(tmp_path), "--max-epochs", "0"]) == 2
+
+
+@pytest.mark.slow
+def test_interrupted_run_recomputes_only_missing_stages(quick_run, capsys):
+    out, rc, _ = quick_run
+    assert rc == 0
+    old = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
+    (out / "stages" / "table4.json").unlink()  # as if the run had stopped before table4 finished
+    capsys.readouterr()
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("cached") == 7 and "table4: running" in err
+    new = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
+    assert new == old  # same seeds, same numbers

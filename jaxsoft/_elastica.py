@@ -58,7 +58,10 @@ import numpy as np
 from ._arm import ARM_WORKSPACE_RAD, ArmParams, SoftArm, arm_params
 from ._errors import ParameterError
 
-__all__ = ["ElasticaArm", "compare_with_prb", "import_elastica", "prb_substeps"]
+__all__ = [
+    "ElasticaArm", "cantilever_first_mode", "elastica_first_mode", "closed_loop_targets", "compare_with_prb", "import_elastica",
+    "prb_first_mode", "prb_response", "prb_substeps",
+]
 
 _INSTALL_HINT = 'PyElastica is needed for jaxsoft._elastica: pip install "jaxsoft[elastica]" (pyelastica==1.0.0)'
 
@@ -301,6 +304,38 @@ def prb_response(params: ArmParams, action: float, duration_s: float, sample_s: 
     return np.asarray(_prb_rollout(n_links, float(sample_s))(_quiet(params), actions))[:, 0].astype(np.float64)
 
 
+def prb_first_mode(params: ArmParams, n_links: int) -> float:
+    """Undamped first natural frequency (rad/s) of the ``n_links`` PRB arm, linearised about rest."""
+    arm = SoftArm(n_links=n_links)
+    p = params._replace(damping_rate=jnp.zeros_like(params.damping_rate))
+    zeros = jnp.zeros(n_links, jnp.asarray(p.bend_stiffness).dtype)
+    accel = jax.jit(jax.jacfwd(lambda q: arm._vector_field(0.0, (q, zeros), (p, 0.0))[1]))(zeros)
+    return float(np.sqrt(np.min(np.abs(np.linalg.eigvals(np.asarray(accel, np.float64))))))
+
+
+def cantilever_first_mode(params: ArmParams) -> float:
+    """First bending frequency (rad/s) of the Euler-Bernoulli cantilever: ``1.8751^2 sqrt(E I / (rho A L^4))``."""
+    e, r, length = (float(params.youngs_modulus_pa), float(params.radius_m), float(params.length_m))
+    inertia = math.pi * r**4 / 4.0
+    return 1.8751**2 * math.sqrt(e * inertia / (float(params.mass_kg) / length * length**4))
+
+
+def elastica_first_mode(params: ArmParams, n_elements: int = 30, duration_s: float = 20.0,
+                        safety: float = 0.25) -> float:
+    """First bending frequency (rad/s) of the undamped rod: the peak of the (Hann-windowed, zero-padded)
+    spectrum of the tip angle's free vibration after a small moment step (2 % of ``max_torque``), sampled
+    every 0.01 s for ``duration_s``."""
+    rod = ElasticaArm(params._replace(damping_rate=jnp.zeros_like(params.damping_rate)), n_elements=n_elements,
+                      safety=safety)
+    sample = 0.01
+    y = rod.advance(0.02 * rod.max_torque, duration_s, sample)
+    y = (y - y.mean()) * np.hanning(y.size)
+    n_fft = 1 << 16
+    spectrum = np.abs(np.fft.rfft(y, n_fft))
+    omega = 2.0 * np.pi * np.fft.rfftfreq(n_fft, sample)
+    return float(omega[1 + np.argmax(spectrum[1:])])
+
+
 def _diff_stats(a: np.ndarray, b: np.ndarray) -> dict:
     d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
     max_rad, rms_rad = float(np.max(np.abs(d))), float(np.sqrt(np.mean(d**2)))
@@ -354,6 +389,7 @@ def compare_with_prb(
     closed_loop_steps: int = 20,
     closed_loop_links: int = 4,
     closed_loop_solver: str = "iterative",
+    first_mode_s: float = 20.0,
 ) -> dict[str, Any]:
     """Check ``SoftArm`` (the PRB chain) against a PyElastica Cosserat rod of the same arm. Noise-free.
 
@@ -363,7 +399,8 @@ def compare_with_prb(
     (b) ``step``: for each ``E`` in ``step_youngs_moduli`` the tip angle every ``sample_s`` over
         ``step_duration_s`` from rest under a step ``step_action``; the rod against the PRB arm with each of
         ``prb_links`` links: max and RMS differences (rad and % of the 2.4 rad working space), final
-        values and 90 % rise times.
+        values, 90 % rise times, and the first natural frequencies (undamped): the rod's (from a
+        ``first_mode_s`` free vibration; 0 skips it), each PRB chain's, and the Euler-Bernoulli cantilever's.
     (c) ``closed_loop``: ``closed_loop_steps`` ticks (one control period of 1 s each) of the 1x1 kinematics
         controller (positions normalised by 2.4 rad) through one :class:`HostController` on the rod, then
         on the PRB arm (``closed_loop_links`` links), tracking ``closed_loop_targets``: the tracking error
@@ -431,6 +468,10 @@ def compare_with_prb(
             "youngs_modulus_pa": e,
             "elastica_final_rad": float(tips[-1]),
             "elastica_rise90_s": _rise_time(times, tips, float(tips[-1])),
+            "cantilever_first_mode_rad_s": cantilever_first_mode(p),
+            "elastica_first_mode_rad_s": (elastica_first_mode(p, n_elements, first_mode_s, safety)
+                                          if first_mode_s > 0 else None),
+            "damping_rate_per_s": float(p.damping_rate),
             "prb": {},
         }
         for n in prb_links:
@@ -440,6 +481,7 @@ def compare_with_prb(
                 **_diff_stats(q[:m], tips[:m]),
                 "final_rad": float(q[m - 1]),
                 "rise90_s": _rise_time(times[:m], q[:m], float(q[m - 1])),
+                "first_mode_rad_s": prb_first_mode(p, n),
             }
         steps.append(entry)
     out["step"] = steps

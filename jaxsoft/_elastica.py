@@ -45,11 +45,11 @@ own ``.step(system, time, dt)`` (the module-level ``do_step`` of PyElastica 1.0.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -59,8 +59,15 @@ from ._arm import ARM_WORKSPACE_RAD, ArmParams, SoftArm, arm_params
 from ._errors import ParameterError
 
 __all__ = [
-    "ElasticaArm", "cantilever_first_mode", "elastica_first_mode", "closed_loop_targets", "compare_with_prb", "import_elastica",
-    "prb_first_mode", "prb_response", "prb_substeps",
+    "ElasticaArm",
+    "cantilever_first_mode",
+    "closed_loop_targets",
+    "compare_with_prb",
+    "elastica_first_mode",
+    "import_elastica",
+    "prb_first_mode",
+    "prb_response",
+    "prb_substeps",
 ]
 
 _INSTALL_HINT = 'PyElastica is needed for jaxsoft._elastica: pip install "jaxsoft[elastica]" (pyelastica==1.0.0)'
@@ -93,7 +100,7 @@ def _classes():
             super().__init__()
             self.moment = moment
 
-        def apply_torques(self, system, time: np.float64 = np.float64(0.0)) -> None:
+        def apply_torques(self, system, time: float = 0.0) -> None:
             m = self.moment[0]
             system.external_torques[1, 1:] += m  # element j + 1 of joint j
             system.external_torques[1, :-1] -= m  # element j of joint j
@@ -283,7 +290,7 @@ def prb_substeps(n_links: int, period_s: float) -> int:
     return max(1, math.ceil(period_s / h - 1e-9))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _prb_rollout(n_links: int, period_s: float):
     """A compiled noise-free open-loop rollout of the PRB arm (one compilation per chain and period)."""
     from ._rollout import rollout

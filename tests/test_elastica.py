@@ -15,10 +15,10 @@ import pytest
 
 pytest.importorskip("elastica")
 
-import jaxsoft  # noqa: E402
-from jaxsoft._controller import HostController  # noqa: E402
-from jaxsoft._elastica import ElasticaArm, _diff_stats, import_elastica, prb_response  # noqa: E402
-from jaxsoft._kinematics import KinematicsController  # noqa: E402
+import jaxsoft
+from jaxsoft._controller import HostController
+from jaxsoft._elastica import ElasticaArm, _diff_stats, import_elastica, prb_response
+from jaxsoft._kinematics import KinematicsController
 
 N_ELEMENTS = 20
 ACTION = 0.4

@@ -20,7 +20,8 @@ every chunk of every table reuses one compiled function per (plant, controller, 
 from __future__ import annotations
 
 import functools
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -28,7 +29,7 @@ import numpy as np
 
 from ._types import Array, Float, PRNGKeyArray
 
-__all__ = ["ClosedLoopResult", "closed_loop", "closed_loop_body", "closed_loop_batch", "n_runs"]
+__all__ = ["ClosedLoopResult", "closed_loop", "closed_loop_batch", "closed_loop_body", "n_runs"]
 
 
 class ClosedLoopResult(NamedTuple):
@@ -41,7 +42,7 @@ class ClosedLoopResult(NamedTuple):
         actions: ``(T, act)`` the actions applied.
     """
 
-    p0: Float[Array, "obs"]
+    p0: Float[Array, " obs"]
     positions: Float[Array, "T obs"]
     true_positions: Float[Array, "T obs"]
     actions: Float[Array, "T act"]
@@ -186,7 +187,7 @@ def closed_loop_batch(
     outs = []
     for start in range(0, n, chunk):
         idx = np.minimum(np.arange(start, start + chunk), n - 1)
-        take = lambda leaf: jnp.asarray(np.asarray(leaf)[idx])  # noqa: E731
+        take = lambda leaf: jnp.asarray(np.asarray(leaf)[idx])
         res = fn(
             _map_axes(take, robot_axes, robot_params),
             _map_axes(take, ctrl_axes, ctrl_params),
@@ -194,7 +195,7 @@ def closed_loop_batch(
             jnp.asarray(keys[idx]),
         )
         m = min(chunk, n - start)
-        outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:m], res))
+        outs.append(jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[:m], res))
         if progress is not None:
             progress(start + m, n)
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)

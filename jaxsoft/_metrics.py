@@ -16,7 +16,7 @@ import numpy as np
 from ._arm import ARM_WORKSPACE_RAD
 from ._calibrate import WORKSPACE_MM
 
-__all__ = ["step_errors_pct", "summarise", "ERROR_DEFINITION", "ARM_ERROR_DEFINITION"]
+__all__ = ["ARM_ERROR_DEFINITION", "ERROR_DEFINITION", "step_errors_pct", "summarise"]
 
 ERROR_DEFINITION = (
     f"per control step, the distance between the measured tip position and the target of that step, "

@@ -4,12 +4,12 @@ function writes a PNG and returns its path."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-__all__ = ["plot_tracking_grid", "plot_trajectories", "plot_switch"]
+__all__ = ["plot_switch", "plot_tracking_grid", "plot_trajectories"]
 
 WORKSPACE_COLOR = "#b8e6b0"
 DESIRED_COLOR = "red"

@@ -36,14 +36,15 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ._errors import ConfigError
 
-__all__ = ["ReproduceConfig", "reproduce", "STAGES", "PAPER"]
+__all__ = ["PAPER", "STAGES", "ReproduceConfig", "reproduce"]
 
 STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study")
 
@@ -121,11 +122,11 @@ class ReproduceConfig:
     chunk: int = 64
 
     @classmethod
-    def full(cls, **overrides) -> "ReproduceConfig":
+    def full(cls, **overrides) -> ReproduceConfig:
         return cls(**overrides)
 
     @classmethod
-    def quick_config(cls, **overrides) -> "ReproduceConfig":
+    def quick_config(cls, **overrides) -> ReproduceConfig:
         base = dict(
             quick=True, n_samples=1200, lstm="1-10-32-0.1", max_epochs=3,
             # One shape, five dropout rates (between the two layers): one vmapped group, one compilation.
@@ -221,8 +222,6 @@ def _ms(stats: dict) -> dict:
 
 
 def _stage_collect(run: _Run) -> dict:
-    import jax
-
     from ._collect import collect_to_file
     from ._pneumatic import FourChamberRobot
     from ._robots import named_robot
@@ -231,7 +230,6 @@ def _stage_collect(run: _Run) -> dict:
     path = run.cache_dir / "alpha0_dataset.npz"
     meta = collect_to_file(path, FourChamberRobot(period_s=c.period_s), named_robot("alpha0"), robot="alpha0",
                            seed=c.seed, n_samples=c.n_samples)
-    del jax
     return {"path": str(path.relative_to(run.out)), "metadata": meta}
 
 
@@ -308,7 +306,6 @@ def _batched_lstm_action(cfg):
 def _test_window_errors(result, positions, actions) -> np.ndarray:
     """Per test window, the Table 1 error (mean over the action's channels of |a_hat - a| / 2, %), so that
     Table 1 gets a spread as well as the mean (the mean equals ``result.test_error_pct``)."""
-    import jax
     import jax.numpy as jnp
 
     from ._train import make_windows, split_bounds
@@ -387,7 +384,7 @@ def _specs_table2(c: ReproduceConfig) -> list[dict]:
     specs = []
     for traj in ("A", "B"):
         for trial in range(c.trials):
-            add = lambda robot, w, group, switch=None: specs.append(  # noqa: E731
+            add = lambda robot, w, group, switch=None: specs.append(
                 dict(robot=robot, w=w, switch=switch, traj=traj, n_targets=c.n_targets, trial=trial, group=group))
             add("alpha0", 0.0, "table2")
             for r in ALPHAS + BETAS:
@@ -835,7 +832,7 @@ def _table2_discussion(t2: dict) -> str:
     mism = d["beta*-LSTM"]["A"]["mean"] / max(d["alpha0-LSTM"]["A"]["mean"], 1e-9)
     lines.append(f"The LSTM's error on beta* is {mism:.1f}x its error on alpha0 (trajectory A; paper: "
                  f"{6.8 / 3.4:.1f}x).")
-    red = lambda a, b: 100 * (1 - b / a) if a > 0 else float("nan")  # noqa: E731
+    red = lambda a, b: 100 * (1 - b / a) if a > 0 else float("nan")
     lines.append(
         f"Relative reduction by the hybrid, A / B: alpha* {red(d['alpha*-LSTM']['A']['mean'], d['alpha*-Hybrid']['A']['mean']):.0f} / "
         f"{red(d['alpha*-LSTM']['B']['mean'], d['alpha*-Hybrid']['B']['mean']):.0f} %, beta* "
@@ -846,7 +843,7 @@ def _table2_discussion(t2: dict) -> str:
     if diag:
         small = [v["mean_abs_action_change"] for k, v in diag.items() if not k.startswith("beta3")]
         b3 = [v["mean_abs_action_change"] for k, v in diag.items() if k.startswith("beta3")]
-        ratio = lambda pred: np.mean([np.linalg.norm(v["hybrid_bias_mm"]) / max(np.linalg.norm(v["lstm_bias_mm"]), 1e-9)  # noqa: E731
+        ratio = lambda pred: np.mean([np.linalg.norm(v["hybrid_bias_mm"]) / max(np.linalg.norm(v["lstm_bias_mm"]), 1e-9)
                                       for k, v in diag.items() if pred(k)])
         lines.append(
             f"Measured: with w = 0.1 the blend moves the LSTM's action by {np.mean(small):.4f} on average (actions "

@@ -24,15 +24,15 @@ import numpy as np
 from ._errors import ConfigError
 
 __all__ = [
-    "TRAJECTORY_NAMES",
-    "DEFAULT_TARGETS",
     "CIRCLE_RADIUS_MM",
-    "SQUARE_HALF_SIDE_MM",
-    "TRIANGLE_RADIUS_MM",
     "CURVE_AMPLITUDE_MM",
+    "DEFAULT_TARGETS",
+    "SQUARE_HALF_SIDE_MM",
+    "TRAJECTORY_NAMES",
+    "TRIANGLE_RADIUS_MM",
+    "resample_path",
     "trajectory",
     "trajectory_path",
-    "resample_path",
 ]
 
 TRAJECTORY_NAMES = ("A", "B")

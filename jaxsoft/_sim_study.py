@@ -11,7 +11,7 @@ where they do not):
 2. **CC controller**: ``B, C, K`` of the one-angle model identified on that run
    (:func:`jaxsoft._cc.identify_cc`, started from the first-principles one-link values of the nominal
    arm's data sheet); the integral gain ``I`` chosen on the nominal arm by a grid search on a *tuning*
-   trajectory (not the test trajectory), 3 trials per gain.
+   trajectory (not the test trajectory), 12 trials per gain (see ``SimStudyConfig.tune_trials``).
 3. **Hybrid**: the LSTM (Eq. 2, obs and action 1-D) trained on the run (70/10/20 split, early stopping);
    the kinematics controller (``K`` 1x1, positions normalised by the 2.4 rad working space, no offset:
    the arm's static map passes through the origin); ``w = 0.1`` as in the paper. The LSTM alone
@@ -93,6 +93,10 @@ class SimStudyConfig:
         kin_pos_scale_rad: position scale of the kinematics fit (rad per normalised unit).
         identify: settings of the CC identification.
         integral_gains: the grid of ``I / max_torque`` (1 / (rad s)) searched on the nominal arm.
+        tune_trials: trials per gain in that search (``None``: ``n_trials``). 12, not 3: on the nominal
+            arm the error changes with the gain by about 0.1 % of the working space, less than the spread
+            of a 3-trial mean, so a 3-trial search picks a gain by chance (seed 0 picked 0.01, seed 1 0.2);
+            with 12 trials both seeds find the shallow minimum at 0.1-0.2.
         chunk: closed-loop runs per compiled call.
         diagnostics: also run, on trial 0 of every arm, the CC with the integral gains
             ``diag_integral_gains`` and the hybrid with the weights ``diag_w``, and all three controllers on
@@ -113,6 +117,7 @@ class SimStudyConfig:
     kin_pos_scale_rad: float = ARM_WORKSPACE_RAD
     identify: IdentifyConfig = IdentifyConfig()
     integral_gains: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+    tune_trials: int | None = 12
     chunk: int = 48
     diagnostics: bool = True
     diag_integral_gains: tuple[float, ...] = (0.1, 0.3, 1.0)
@@ -129,6 +134,7 @@ class SimStudyConfig:
             max_epochs=40,
             train_lr=1e-2,
             integral_gains=(0.0, 0.05, 0.2, 0.5),
+            tune_trials=None,
             chunk=16,
             diagnostics=False,
         )
@@ -333,10 +339,11 @@ def run_sim_study(
     # 4. tune the integral gain on the nominal arm, tuning trajectory
     t0 = time.perf_counter()
     gains = np.asarray(cfg.integral_gains, float)
-    n_tune = len(gains) * cfg.n_trials
-    g_rows = np.repeat(gains, cfg.n_trials)
-    tune_keys = jax.random.split(k_tune, cfg.n_trials)
-    keys = np.asarray(tune_keys)[np.tile(np.arange(cfg.n_trials), len(gains))]
+    n_tune_tr = cfg.n_trials if cfg.tune_trials is None else int(cfg.tune_trials)
+    n_tune = len(gains) * n_tune_tr
+    g_rows = np.repeat(gains, n_tune_tr)
+    tune_keys = jax.random.split(k_tune, n_tune_tr)  # the same noise for every gain (common random numbers)
+    keys = np.asarray(tune_keys)[np.tile(np.arange(n_tune_tr), len(gains))]
     base = cc_params(model, 0.0, max_torque, cfg.period_s)
     cc_rows = _stack_cc(base, n_tune)._replace(integral_gain=jnp.asarray(g_rows * max_torque, jnp.float32))
     tg_tune = tuning_trajectory(cfg.n_steps)
@@ -452,6 +459,7 @@ def run_sim_study(
             "integral_gain": i_gain,
             "integral_gain_per_max_torque": float(gains[best]),
             "tuning_grid_per_max_torque": gains.tolist(),
+            "tuning_trials": n_tune_tr,
             "tuning_error_pct": [float(e) for e in err_tune],
             "time_constant_s": model.damping / model.stiffness,
             "static_gain_rad_per_action": max_torque / model.stiffness,

@@ -29,8 +29,10 @@ iterative solver, which moves each entry by about 0.02 per step, is still near t
 ticks (``tests/test_kinematics.py::test_normalised_units_fit_faster_than_mm`` measures this).
 
 **Degenerate histories.** Before any pair is stored, or when ``A`` has rank below ``act_dim`` (constant or
-zero actions), the data do not determine ``K``: the iterative solver's gradient vanishes along the
-unobserved directions and the ridge term keeps them at ``K_prev``, so ``K`` stays finite. The action
+zero actions), the data do not determine ``K``: the ridge term keeps the unobserved directions at
+``K_prev``; the iterative solver has a zero gradient when no pair is stored and otherwise moves each entry
+by at most about ``lr`` per Adam step (Adam's per-entry normalisation can spill a rank-one gradient into
+other entries, but never by more than that), so ``K`` stays finite. The action
 solve is damped toward the previous action (``damping > 0``), so a singular ``K`` (``K = 0`` included)
 gives the previous action rather than a division by zero. As a last guard, a non-finite ``K`` is replaced
 by the previous ``K`` and a non-finite action by the previous action (finite and in ``[-1, 1]`` by

@@ -100,7 +100,8 @@ def test_chain_converges_as_links_grow():
         tips[n] = float(jax.jit(lambda p: jaxsoft.rollout(arm, p, actions, key))(params)[-1, 0])
     d1, d2, d3 = abs(tips[2] - tips[1]), abs(tips[4] - tips[2]), abs(tips[8] - tips[4])
     assert d2 < d1 and d3 < d2, tips
-    assert d3 < 0.2 * d1, tips  # the refinements shrink: the chain converges to the continuum
+    # each doubling of N roughly halves the change (first-order convergence of a base-jointed chain)
+    assert d3 < 0.3 * d1, tips
 
 
 def test_linear_steady_state_matches_k_q_equals_tau():

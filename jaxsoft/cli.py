@@ -50,9 +50,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     module = importlib.import_module(args._module)
+    from ._errors import JaxsoftError
+
     try:
         return int(module.run(args) or 0)
-    except CLIError as exc:
+    except (CLIError, JaxsoftError) as exc:
         print(f"jaxsoft {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,34 +1,28 @@
 """Identify the CC model (Eq. 6) of the nominal 1-DOF arm and print B, C, K as JSON.
 
-Thin entry point over jaxsoft._cc: 1000 periods (1 Hz) of random smooth actuation on the nominal arm
-(E 10 kPa, nu 0.5; the 4-link chain), then the windowed Adam fit through the diffrax period map.
+Thin entry point over the library: the simulation study's dataset (jaxsoft._sim_study.nominal_arm_data:
+1000 periods at 1 Hz of random smooth actuation on the nominal arm, E 10 kPa, nu 0.5, the 4-link chain),
+then the windowed Adam fit through the diffrax period map (jaxsoft._cc.identify_cc). With the same seed
+it prints the model run_sim_study identifies.
 
-    python experiments/identify_cc.py [--seed 0] [--samples 1000]
+    python experiments/identify_cc.py [--seed 0]
 """
 
 import argparse
 import json
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-
 import jaxsoft
 from jaxsoft._cc import cc_model_from_arm, identify_cc
+from jaxsoft._sim_study import nominal_arm_data
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--samples", type=int, default=1000)
     args = parser.parse_args()
-    plant = jaxsoft.SoftArm(period_s=1.0)
     nominal = jaxsoft.arm_params(10e3, 0.5)
-    k_act, k_plant = jax.random.split(jax.random.PRNGKey(args.seed))
-    actions = jaxsoft.random_smooth_actions(k_act, args.samples, 1, 0.1, low=0.0, high=0.75, start=jnp.zeros(1))
-    obs = jax.jit(jaxsoft.rollout, static_argnums=0)(plant, nominal, actions, k_plant)
-    positions = np.concatenate([np.zeros((1, 1)), np.asarray(obs)], axis=0)
+    positions, actions = nominal_arm_data(args.seed)
     guess = cc_model_from_arm(nominal)
-    res = identify_cc(positions, np.asarray(actions), max_torque=float(nominal.max_torque), period_s=1.0, init=guess)
+    res = identify_cc(positions, actions, max_torque=float(nominal.max_torque), period_s=1.0, init=guess)
     print(json.dumps({
         "identified": res.model.as_dict(),
         "first_principles_guess": {k: float(v) for k, v in zip("BCK", guess)},

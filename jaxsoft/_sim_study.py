@@ -49,7 +49,7 @@ from ._robots import ARM_E_PA, ARM_NU, arm_grid
 from ._rollout import random_smooth_actions, rollout
 from ._train import TrainConfig, train_lstm
 
-__all__ = ["SimStudyConfig", "run_sim_study", "test_trajectory", "tuning_trajectory", "PAPER_SIM_STUDY"]
+__all__ = ["SimStudyConfig", "run_sim_study", "nominal_arm_data", "test_trajectory", "tuning_trajectory", "PAPER_SIM_STUDY"]
 
 #: The paper's figures (mean, std, % of the working space).
 PAPER_SIM_STUDY = {"Hybrid": (2.8, 3.4), "CC": (3.0, 3.9)}
@@ -269,6 +269,29 @@ def _plot(path: Path, targets, runs: dict, e_pa, nu) -> Path:
     return path
 
 
+def _study_keys(seed: int):
+    """``(data, train, tune, test)`` keys of a study seed."""
+    return jax.random.split(jax.random.PRNGKey(seed), 4)
+
+
+def nominal_arm_data(seed: int = 0, config: SimStudyConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The study's dataset: ``config.n_data`` periods of random smooth actuation on the nominal arm.
+
+    Returns ``(positions (T + 1, 1) rad, actions (T, 1))`` (dataset convention), the same arrays
+    :func:`run_sim_study` with this seed trains and identifies on.
+    """
+    cfg = SimStudyConfig() if config is None else config
+    plant = SoftArm(period_s=cfg.period_s)
+    nominal = arm_params(10e3, 0.5)
+    lo, hi = cfg.data_action_range
+    k_act, k_plant = jax.random.split(_study_keys(seed)[0])
+    actions = random_smooth_actions(k_act, cfg.n_data, 1, cfg.data_max_delta, low=lo, high=hi, start=jnp.asarray([lo]))
+    obs = jax.jit(rollout, static_argnums=0)(plant, nominal, actions, k_plant)
+    p0 = plant.position(nominal, plant.init(nominal))
+    positions = np.concatenate([np.asarray(p0)[None], np.asarray(obs)], axis=0)
+    return positions, np.asarray(actions)
+
+
 def run_sim_study(
     quick: bool = False,
     seed: int = 0,
@@ -305,17 +328,11 @@ def run_sim_study(
     plant = SoftArm(period_s=cfg.period_s)
     nominal = arm_params(10e3, 0.5)
     max_torque = float(nominal.max_torque)
-    k_data, k_train, k_tune, k_test = jax.random.split(jax.random.PRNGKey(seed), 4)
+    _, _, k_tune, k_test = _study_keys(seed)
 
     # 1. data from the nominal arm
     t0 = time.perf_counter()
-    lo, hi = cfg.data_action_range
-    k_act, k_plant = jax.random.split(k_data)
-    actions = random_smooth_actions(k_act, cfg.n_data, 1, cfg.data_max_delta, low=lo, high=hi, start=jnp.asarray([lo]))
-    obs = jax.jit(rollout, static_argnums=0)(plant, nominal, actions, k_plant)
-    p0 = plant.position(nominal, plant.init(nominal))
-    positions = np.concatenate([np.asarray(p0)[None], np.asarray(obs)], axis=0)
-    actions = np.asarray(actions)
+    positions, actions = nominal_arm_data(seed, cfg)
     lap("data", t0)
 
     # 2. CC identification

@@ -24,7 +24,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
-    from jaxsoft._bench import closed_loop_setup, environment, peak_rss_mb, torch_available, torch_eager_throughput
+    from jaxsoft._bench import (
+        closed_loop_setup,
+        environment,
+        peak_rss_mb,
+        torch_available,
+        torch_eager_throughput,
+    )
 
     ok, reason = torch_available()
     if ok and args.threads:

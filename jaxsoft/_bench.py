@@ -14,7 +14,8 @@ import platform
 import resource
 import sys
 import time
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -22,13 +23,13 @@ import numpy as np
 
 __all__ = [
     "Timing",
+    "current_rss_mb",
+    "environment",
+    "lstm_flops_per_step",
+    "matmul_peak_gflops",
+    "peak_rss_mb",
     "time_compiled",
     "time_host",
-    "peak_rss_mb",
-    "current_rss_mb",
-    "matmul_peak_gflops",
-    "lstm_flops_per_step",
-    "environment",
 ]
 
 
@@ -225,7 +226,7 @@ def closed_loop_throughput(setup: ClosedLoopSetup, batch: int, ticks: int, repea
             setup.plant, setup.controller, robots, ctrl_params, targets, keys)
         return res.positions
 
-    fn = lambda r, c, t, k: run(r, c, t, k)  # noqa: E731 - a fresh function: compile counted here
+    fn = lambda r, c, t, k: run(r, c, t, k)
     timing, pos = time_compiled(fn, robots, setup.ctrl_params, targets, keys, repeats=repeats)
     if not bool(jnp.all(jnp.isfinite(pos))):
         raise FloatingPointError("non-finite positions in the closed-loop benchmark")
@@ -241,7 +242,7 @@ def lstm_throughput(config, batch: int, repeats: int = 5, seed: int = 0) -> dict
     kp, ka = jax.random.split(jax.random.PRNGKey(seed + 1))
     positions = jax.random.normal(kp, (batch, config.window + 1, config.obs_dim))
     actions = jax.random.uniform(ka, (batch, config.window, config.act_dim), minval=-1, maxval=1)
-    fn = lambda p, x, a: jax.vmap(lambda xx, aa: lstm_action(config, p, xx, aa))(x, a)  # noqa: E731
+    fn = lambda p, x, a: jax.vmap(lambda xx, aa: lstm_action(config, p, xx, aa))(x, a)
     timing, _ = time_compiled(fn, params, positions, actions, repeats=repeats)
     flops = lstm_flops_per_step(config.layers, config.window, config.hidden, config.obs_dim, config.act_dim)
     return {"batch": batch, "gflops": flops * batch / timing.median_s / 1e9, "flops_per_forward": flops,
@@ -273,7 +274,7 @@ def python_loop_throughput(setup: ClosedLoopSetup, robots: int, ticks: int) -> d
     def loop():
         out = None
         for r in range(robots):
-            robot = jax.tree_util.tree_map(lambda x: x[r], pop)
+            robot = jax.tree_util.tree_map(lambda x, r=r: x[r], pop)
             carry = start(robot, setup.ctrl_params)
             tick_keys = jax.random.split(keys[r], ticks)
             for t in range(ticks):

@@ -19,7 +19,8 @@ function of the sweep configuration), :func:`to_global` hands each device only i
 from __future__ import annotations
 
 import os
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
@@ -27,14 +28,14 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 __all__ = [
     "VARIANT_AXIS",
-    "variant_mesh",
-    "padded_size",
-    "pad_leading",
-    "to_global",
-    "to_host",
-    "shard_variants",
     "initialize_distributed",
     "is_writer",
+    "pad_leading",
+    "padded_size",
+    "shard_variants",
+    "to_global",
+    "to_host",
+    "variant_mesh",
 ]
 
 VARIANT_AXIS = "variants"

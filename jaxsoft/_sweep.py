@@ -39,8 +39,9 @@ import json
 import os
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -49,20 +50,20 @@ import numpy as np
 from ._errors import ConfigError, JaxsoftError
 
 __all__ = [
-    "SweepConfig",
-    "SweepError",
-    "SweepDiskError",
-    "SweepResult",
-    "parse_weights",
-    "parse_values",
-    "build_population",
-    "run_sweep",
-    "sweep_errors",
-    "load_table",
-    "load_errors",
-    "summarise_sweep",
-    "plot_summary",
     "MANIFEST_FORMAT",
+    "SweepConfig",
+    "SweepDiskError",
+    "SweepError",
+    "SweepResult",
+    "build_population",
+    "load_errors",
+    "load_table",
+    "parse_values",
+    "parse_weights",
+    "plot_summary",
+    "run_sweep",
+    "summarise_sweep",
+    "sweep_errors",
 ]
 
 MANIFEST_FORMAT = "jaxsoft-sweep"
@@ -248,7 +249,7 @@ class SweepConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SweepConfig":
+    def from_dict(cls, d: dict) -> SweepConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -360,9 +361,8 @@ def sweep_targets(config: SweepConfig) -> np.ndarray:
     return np.stack([arm_trajectory(config.n_targets) for _ in config.trajectories])
 
 
-def _lstm_label(label: str):
-    from ._lstm import LSTMConfig
-
+def _lstm_label(label: str) -> tuple[int, int, int]:
+    """``(layers, window, hidden)`` from ``"layers-window-hidden[-dropout]"``."""
     m = re.fullmatch(r"(\d+)-(\d+)-(\d+)(?:-[0-9.]+)?", str(label))
     if not m:
         raise ConfigError(f"LSTM configuration must read layers-window-hidden (e.g. 4-10-128), got {label!r}")
@@ -514,7 +514,7 @@ def make_engine(config: SweepConfig, *, batch_variants: int | None = None, devic
     mesh = variant_mesh(devices)
     n_dev = mesh.devices.size
     plant = _plant(config)
-    controller, shared, make_params = build_controller(config)
+    controller, shared, _ = build_controller(config)
     targets = sweep_targets(config)
     runs_per_variant = len(config.weights) * len(config.trajectories) * config.trials
     if batch_variants is None:
@@ -541,7 +541,7 @@ def sweep_errors(engine: _Engine, population: Population, start: int, stop: int)
     outs = []
     for b0 in range(start, stop, engine.batch_variants):
         b1 = min(b0 + engine.batch_variants, stop)
-        robots = jax.tree_util.tree_map(lambda x: np.asarray(x)[b0:b1], population.params)
+        robots = jax.tree_util.tree_map(lambda x, b0=b0, b1=b1: np.asarray(x)[b0:b1], population.params)
         outs.append(engine(robots, np.arange(b0, b1)))
     return np.concatenate(outs, axis=0)
 
@@ -951,9 +951,9 @@ def _reproduce_table(out_dir: Path) -> dict[str, np.ndarray]:
             robot = m.group(1)
             w = 0.0 if m.group(2) == "LSTM" else float(m.group(3))
             for traj, st in by_traj.items():
-                rows.append(dict(name=robot, population=robot.rstrip("0123456789"),
-                                 controller="lstm" if w == 0 else "hybrid", w=w, trajectory=traj,
-                                 error_mean_pct=st["mean"], error_std_pct=st["std"]))
+                rows.append({"name": robot, "population": robot.rstrip("0123456789"),
+                                 "controller": "lstm" if w == 0 else "hybrid", "w": w, "trajectory": traj,
+                                 "error_mean_pct": st["mean"], "error_std_pct": st["std"]})
     sim = out_dir / "stages" / "sim_study.json"
     if sim.exists():
         result = json.loads(sim.read_text()).get("result", {})
@@ -961,10 +961,10 @@ def _reproduce_table(out_dir: Path) -> dict[str, np.ndarray]:
         for arm in result.get("per_arm", []):
             for ctrl, w in (("LSTM", 0.0), ("Hybrid", w_h), ("CC", float("nan"))):
                 if ctrl in arm:
-                    rows.append(dict(name=f"arm_E{arm['E_pa']:g}_nu{arm['nu']:g}", population="arm",
-                                     controller=ctrl.lower(), w=w, trajectory="arm",
-                                     youngs_modulus_pa=arm["E_pa"], poisson_ratio=arm["nu"],
-                                     error_mean_pct=arm[ctrl]["mean"], error_std_pct=arm[ctrl]["std"]))
+                    rows.append({"name": f"arm_E{arm['E_pa']:g}_nu{arm['nu']:g}", "population": "arm",
+                                     "controller": ctrl.lower(), "w": w, "trajectory": "arm",
+                                     "youngs_modulus_pa": arm["E_pa"], "poisson_ratio": arm["nu"],
+                                     "error_mean_pct": arm[ctrl]["mean"], "error_std_pct": arm[ctrl]["std"]})
     if not rows:
         raise SweepError(f"{out_dir}: a reproduce output without stages/table2.json or stages/sim_study.json results")
     names = list(dict.fromkeys(k for r in rows for k in r))

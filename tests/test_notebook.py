@@ -1,12 +1,10 @@
 import json
-import os
 from pathlib import Path
 
 import nbformat
 import numpy as np
 import pytest
 from nbclient import NotebookClient
-
 from test_sweep_common import tiny_sweep_dir
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "analysis.ipynb"
@@ -42,7 +40,7 @@ def _fake_reproduce(out: Path) -> None:
     """The stage files of ``jaxsoft reproduce`` that the notebook reads (their layout as written by
     jaxsoft._reproduce): Table 2 per robot and the simulation study per arm."""
     (out / "stages").mkdir(parents=True)
-    st = lambda m: {"mean": m, "std": m / 2, "n_steps": 400}  # noqa: E731
+    st = lambda m: {"mean": m, "std": m / 2, "n_steps": 400}
     per_robot = {"alpha0-LSTM": {"A": st(3.0), "B": st(3.2)},
                  "alpha1-LSTM": {"A": st(4.0), "B": st(4.4)}, "alpha1-Hybrid w=0.1": {"A": st(3.5), "B": st(3.3)},
                  "beta3-LSTM": {"A": st(11.0), "B": st(10.0)}, "beta3-Hybrid w=0.1": {"A": st(8.0), "B": st(7.0)},

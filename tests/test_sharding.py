@@ -9,11 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_sweep_common import tiny_sweep_dir
 
 from jaxsoft._sharding import pad_leading, padded_size, shard_variants, to_global, to_host, variant_mesh
 from jaxsoft._sweep import load_errors
-
-from test_sweep_common import tiny_sweep_dir
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -79,11 +78,11 @@ def test_sweep_on_four_host_devices_equals_the_single_device_run(tmp_path_factor
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     script = _SCRIPT.format(tests=str(TESTS), out=str(out), args=TINY_ARGS)
-    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("SHARDING ")][-1]
     info = json.loads(line[len("SHARDING "):])
-    report = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][0])
+    report = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("{")))
     assert info["rc"] == 0 and report["devices"] == 4 and report["chunks_computed"] == 3
     assert info["devices"] == 4 and info["batch"] == 4 and info["shards"] == [[0, 1], [1, 1], [2, 1], [3, 1]]
     m1, e1 = load_errors(single)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_sweep_common import TINY_ARGS, tiny_config, tiny_sweep_dir
 
 from jaxsoft._errors import ConfigError
 from jaxsoft._sweep import (
@@ -23,8 +24,6 @@ from jaxsoft._sweep import (
     run_sweep,
 )
 from jaxsoft.cli import main
-
-from test_sweep_common import TINY_ARGS, tiny_config, tiny_sweep_dir
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +90,7 @@ def test_config_rejects_zero_variants_and_bad_fields():
 def test_config_hash_tracks_every_field_and_checkpoint_content():
     base = tiny_config()
     assert base.config_hash == SweepConfig.from_dict(json.loads(json.dumps(base.to_dict()))).config_hash
-    for change in (dict(weights=(0.0, 1.0)), dict(trials=3), dict(seed=4), dict(n_targets=9), dict(chunk_variants=3)):
+    for change in ({"weights": (0.0, 1.0)}, {"trials": 3}, {"seed": 4}, {"n_targets": 9}, {"chunk_variants": 3}):
         assert dataclasses.replace(base, **change).config_hash != base.config_hash, change
     a = dataclasses.replace(base, lstm={"checkpoint": "/a/lstm.msgpack", "sha256": "00"})
     b = dataclasses.replace(base, lstm={"checkpoint": "/elsewhere/lstm.msgpack", "sha256": "00"})
@@ -128,7 +127,7 @@ def test_errors_match_a_direct_closed_loop_run(tiny):
     """Row (variant 3, w 0.5, trajectory A, trial 1) against closed_loop + the metrics module."""
     from jaxsoft._closed_loop import closed_loop
     from jaxsoft._metrics import step_errors_pct
-    from jaxsoft._sweep import build_controller, run_keys, sweep_targets, _plant
+    from jaxsoft._sweep import _plant, build_controller, run_keys, sweep_targets
 
     cfg = tiny_config()
     pop = build_population(cfg)
@@ -286,7 +285,7 @@ def test_arm_populations_targets_and_controller_dims():
     np.testing.assert_allclose(np.asarray(pop.params.youngs_modulus_pa), [5e3, 5e3, 10e3, 10e3, 15e3, 15e3])
     targets = sweep_targets(grid)
     assert targets.shape == (1, 12, 1) and targets.min() >= 0.0 and targets.max() <= 2.4
-    controller, shared, _ = build_controller(grid)
+    controller, _, _ = build_controller(grid)
     assert (controller.obs_dim, controller.act_dim) == (1, 1)
     uniform = dataclasses.replace(grid, arm_sampling="uniform", arm_e_pa=(5e3, 15e3), arm_nu=(0.25, 0.75),
                                   variants=50)

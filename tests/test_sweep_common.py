@@ -19,8 +19,9 @@ TINY_ARGS = [
 
 
 def tiny_config():
-    from jaxsoft._cli_sweep import add_arguments, config_from_args
     import argparse
+
+    from jaxsoft._cli_sweep import add_arguments, config_from_args
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)

@@ -148,14 +148,16 @@ class SoftArm:
     Attributes:
         period_s: control period (s); 1 s in the authors' sister code.
         n_links: links of the PRB chain; 1 is the CC model.
-        n_substeps: integrator steps per period (the default resolves the 4-link chain's fastest mode,
-            about 34 rad/s, with Tsit5; use more for more links).
+        n_substeps: integrator steps per period. The 4-link chain's fastest mode at rest is about
+            34 rad/s (20 steps would do), but the softest arm of the grid (5 kPa) swinging at full
+            actuation from +7.5 to -7.6 rad goes unstable at 20 steps; 40 are stable over the whole grid
+            and the full action range. Use more for more links.
         solver: ``"tsit5"`` (default) or ``"kvaerno3"``.
     """
 
     period_s: float = 1.0
     n_links: int = 4
-    n_substeps: int = 20
+    n_substeps: int = 40
     solver: str = "tsit5"
 
     obs_dim = 1

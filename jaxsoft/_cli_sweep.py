@@ -12,8 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 
 from .cli import CLIError
+
+#: The four-chamber LSTM checkpoint ``jaxsoft reproduce`` writes (default ``--out results``).
+DEFAULT_CHECKPOINT = os.path.join("results", "cache", "lstm.msgpack")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--period", type=float, default=None, help="control period in s (default 0.3; arm 1.0)")
     parser.add_argument("--seed", type=int, default=0, help="plant-noise seed")
     src = parser.add_mutually_exclusive_group()
-    src.add_argument("--checkpoint", default=None, help="LSTM checkpoint (jaxsoft train / reproduce)")
+    src.add_argument("--checkpoint", default=None,
+                     help=f"LSTM checkpoint (jaxsoft train / reproduce; default {DEFAULT_CHECKPOINT} if it exists)")
     src.add_argument("--random-init", default=None, metavar="L-W-H",
                      help="untrained LSTM of this shape (throughput and tests only)")
     parser.add_argument("--init-seed", type=int, default=0, help="seed of --random-init")
@@ -91,16 +96,20 @@ def config_from_args(args: argparse.Namespace):
         trajectories = ("arm",) if arm else ("A", "B")
     else:
         trajectories = tuple(t.strip() for t in args.trajectories.split(",") if t.strip())
-    if args.checkpoint is not None:
+    checkpoint = args.checkpoint
+    if checkpoint is None and args.random_init is None and not arm and os.path.isfile(DEFAULT_CHECKPOINT):
+        checkpoint = DEFAULT_CHECKPOINT  # the LSTM that `jaxsoft reproduce` trained
+    if checkpoint is not None:
         try:
-            lstm = {"checkpoint": args.checkpoint, "sha256": file_sha256(args.checkpoint)}
+            lstm = {"checkpoint": os.path.abspath(checkpoint), "sha256": file_sha256(checkpoint)}
         except OSError as exc:
-            raise ConfigError(f"--checkpoint {args.checkpoint}: cannot read ({exc.strerror or exc})") from None
+            raise ConfigError(f"--checkpoint {checkpoint}: cannot read ({exc.strerror or exc})") from None
     elif args.random_init is not None:
         lstm = {"random_init": args.random_init, "seed": args.init_seed}
     else:
-        raise ConfigError("give the LSTM weights: --checkpoint FILE (from jaxsoft train or reproduce), "
-                          "or --random-init L-W-H for an untrained network (throughput only)")
+        raise ConfigError("give the LSTM weights: --checkpoint FILE (from jaxsoft train or reproduce; "
+                          f"{DEFAULT_CHECKPOINT} is used when it exists), or --random-init L-W-H for an "
+                          "untrained network (throughput only)")
     return SweepConfig(
         plant=args.plant,
         period_s=args.period if args.period is not None else (1.0 if arm else 0.3),

@@ -270,9 +270,27 @@ def test_cli_user_errors(tmp_path, capsys, extra, needle):
     assert not (tmp_path / "o").exists()
 
 
-def test_cli_needs_the_lstm_weights(tmp_path, capsys):
+def test_cli_needs_the_lstm_weights(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no results/cache/lstm.msgpack here
     assert main(["sweep", "--out", str(tmp_path / "o"), "--variants", "2"]) == 2
     assert "--checkpoint FILE" in capsys.readouterr().err
+
+
+def test_cli_defaults_to_the_reproduce_checkpoint(tmp_path, monkeypatch):
+    import argparse
+
+    from jaxsoft._checkpoint import save_checkpoint
+    from jaxsoft._cli_sweep import DEFAULT_CHECKPOINT, add_arguments, config_from_args
+    from jaxsoft._lstm import LSTMConfig, init_lstm_params
+    from jaxsoft._sweep import file_sha256
+
+    monkeypatch.chdir(tmp_path)
+    cfg = LSTMConfig(1, 3, 8)
+    path = save_checkpoint(tmp_path / DEFAULT_CHECKPOINT, cfg, init_lstm_params(cfg, jax.random.PRNGKey(1)))
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    config = config_from_args(parser.parse_args(["--out", "o", "--variants", "2"]))
+    assert config.lstm == {"checkpoint": str(path), "sha256": file_sha256(path)}
 
 
 def test_arm_populations_targets_and_controller_dims():

@@ -206,3 +206,12 @@ def test_bad_input_raises_specific_error(call, field):
 def test_poisson_ratio_above_half_is_accepted():
     p = jaxsoft.arm_params(10e3, 0.75)
     assert np.isfinite(float(p.bend_stiffness))
+
+
+def test_softest_arm_survives_full_actuation_reversal():
+    arm = SoftArm()
+    p = jaxsoft.arm_params(5e3, 0.75)
+    actions = jnp.concatenate([jnp.ones((10, 1)), -jnp.ones((10, 1))])
+    obs = np.asarray(jax.jit(lambda pp: jaxsoft.rollout(arm, pp, actions, jax.random.PRNGKey(0)))(p))
+    assert np.all(np.isfinite(obs))
+    assert obs[9, 0] > 6.0 and obs[19, 0] < -6.0  # curls past a full turn each way (tau / k is about 7.8 rad)

@@ -311,3 +311,20 @@ def test_arm_populations_targets_and_controller_dims():
     assert e.shape == (50,) and e.min() >= 5e3 and e.max() <= 15e3 and np.unique(e).size == 50
     with pytest.raises(ConfigError, match="unknown arm trajectories"):
         sweep_targets(dataclasses.replace(grid, trajectories=("A",)))
+
+
+def test_one_compilation_for_every_batch_of_a_sweep(tiny):
+    """New robots and new variant indices of the same shapes reuse the compiled batch function."""
+    from jaxsoft._sweep import make_engine
+
+    cfg = tiny_config()
+    engine = make_engine(cfg)
+    pop = build_population(cfg)
+    take = lambda a, b: jax.tree_util.tree_map(lambda x: np.asarray(x)[a:b], pop.params)
+    first = engine(take(0, 2), np.arange(0, 2))
+    n_compiled = engine.fn._cache_size()
+    second = engine(take(2, 4), np.arange(2, 4))
+    third = engine(take(4, 5), np.arange(4, 5))  # a short last batch is padded to the same shape
+    assert engine.fn._cache_size() == n_compiled == 1
+    _, ref = load_errors(tiny)
+    np.testing.assert_array_equal(np.concatenate([first, second, third]), ref)

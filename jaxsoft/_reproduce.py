@@ -710,8 +710,9 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
               f"{'stopped early' if tr.get('stopped_early') else 'epoch budget reached'}), test error "
               f"{tr.get('test_error_pct', float('nan')):.2f} %, training wall time {tr.get('train_time_s', 0):.0f} s.", ""]
         if not tr.get("stopped_early") and not c.quick:
+            per_epoch = tr.get("train_time_s", 0) / max(tr.get("epochs_run", 1), 1)
             L += [f"The epoch budget ({c.max_epochs}) is set by the 15-minute limit of the full run on a 2-core CPU "
-                  "(about 20-30 s per epoch of the 4-10-128 LSTM there); the paper trained to early stopping "
+                  f"({per_epoch:.0f} s per epoch in this run); the paper trained to early stopping "
                   "(patience 5) on a GPU.", ""]
     fb = stages.get("fig5b", {})
     if fb:
@@ -729,7 +730,15 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
               "| layers-window-hidden-dropout | ours (%) | paper (%) | best epoch / epochs |", "| --- | --- | --- | --- |"]
         for label, v in t1["table"].items():
             d = t1["details"][label]
-            L.append(f"| {label} | {v['mean']:.2f} | {PAPER['table1'].get(label, '-')} | {d['best_epoch']} / {d['epochs_run']} |")
+            L.append(f"| {label} | {v['mean']:.2f} +- {v['std']:.2f} | {PAPER['table1'].get(label, '-')} | "
+                     f"{d['best_epoch']} / {d['epochs_run']} |")
+        ours_rank = sorted(t1["table"], key=lambda k: t1["table"][k]["mean"])
+        paper_rank = sorted(PAPER["table1"], key=PAPER["table1"].get)
+        early = sum(bool(d.get("stopped_early")) for d in t1["details"].values())
+        L += ["", f"Ranking, best first: ours {', '.join(ours_rank)}; paper {', '.join(paper_rank)}. "
+              f"{early} of {len(t1['table'])} configurations stopped early; the others used the whole epoch "
+              "budget, so the table compares the configurations at equal training effort, where a smaller or "
+              "shallower network that converges faster can come first. (Ours: +- is the std over test windows.)"]
         L.append("")
     t2 = stages.get("table2", {})
     if t2:

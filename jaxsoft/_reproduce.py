@@ -799,6 +799,7 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path) -> s
                 L.append(f"| {'-' if e is None else f'{e / 1e3:g}'} | {a.get('nu', '-')} | "
                          f"{_pct(a.get('Hybrid'))} | "
                          f"{_pct(a.get('CC'))} |")
+        L += ["", _sim_discussion(sim)]
         scalars = {k: v for k, v in sim.items() if k not in ("Hybrid", "CC", "LSTM", "available", "per_arm")
                    and not isinstance(v, list)}
         if scalars:
@@ -897,6 +898,26 @@ def _table3_discussion(t2: dict, t3: dict, c: ReproduceConfig) -> str:
     )
 
 
+def _sim_discussion(sim: dict) -> str:
+    h, cc = (sim.get("Hybrid") or {}).get("mean"), (sim.get("CC") or {}).get("mean")
+    if h is None or cc is None:
+        return ""
+    text = (f"**Comparison with the paper.** Ours: the hybrid {'beats' if h < cc else 'does not beat'} the CC "
+            f"controller ({h:.2f} % vs {cc:.2f} %); the paper: hybrid 2.8 % vs CC 3.0 %.")
+    per_arm = sim.get("per_arm")
+    if isinstance(per_arm, list) and per_arm and all(isinstance(a, dict) and "E_pa" in a for a in per_arm):
+        by_e: dict = {}
+        for a in per_arm:
+            if isinstance(a.get("Hybrid"), dict) and isinstance(a.get("CC"), dict):
+                by_e.setdefault(float(a["E_pa"]), []).append((a["Hybrid"]["mean"], a["CC"]["mean"]))
+        parts = [f"E = {e / 1e3:g} kPa: hybrid {np.mean([x[0] for x in v]):.1f} %, CC {np.mean([x[1] for x in v]):.1f} %"
+                 for e, v in sorted(by_e.items())]
+        text += (" Mean over nu per Young's modulus: " + "; ".join(parts) + ". Both were tuned at 10 kPa; the "
+                 "hybrid's error grows with the stiffness mismatch, as the LSTM's offset does in Table 2, and "
+                 "w = 0.1 corrects only a part of it. See docs/sim_study.md for the study's own diagnostics.")
+    return text
+
+
 def _table4_discussion(t4: dict) -> str:
     ba = t4["before_after_switch_mean_pct"]
     hyb = t4["hybrid_alpha1_B"]["mean"]
@@ -973,7 +994,7 @@ def reproduce(
         load = os.getloadavg()[0]
     except OSError:
         load = None
-    timing["load_average_1min_at_end"] = load
+    timing["load_average_1min_at_end"] = None if load is None else round(load, 1)
     res_json = _results_json(results, flat_timing, config)
     (out / "results.json").write_text(json.dumps(res_json, indent=1, default=_json_default))
     (out / "report.md").write_text(_report(results, timing, config, out))

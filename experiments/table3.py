@@ -6,15 +6,7 @@ loading any already cached in the output folder, then writes OUT/report.md and O
     python experiments/table3.py [--quick] [--out results]
 """
 
-import argparse
-
-from jaxsoft._reproduce import STUDY_STAGES, ReproduceConfig, reproduce
+from _study import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="reduced smoke version")
-    parser.add_argument("--out", default="results", help="output folder (default results/)")
-    args = parser.parse_args()
-    config = ReproduceConfig.quick_config() if args.quick else ReproduceConfig.full()
-    results = reproduce(args.out, config, stages=STUDY_STAGES["table3"])
-    print(results.get("table3"))
+    main("table3", __doc__)

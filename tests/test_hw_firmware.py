@@ -131,6 +131,8 @@ int main() {
 def test_arduino_sketch_compiles_and_runs_against_a_mock_core(tmp_path):
     cxx = shutil.which("c++") or shutil.which("g++")
     if cxx is None:
+        if os.environ.get("HW_BRIDGE_REQUIRE_CC") == "1":
+            raise RuntimeError("HW_BRIDGE_REQUIRE_CC=1 but no C++ compiler (c++/g++) for the sketch")
         pytest.skip("no C++ compiler for the sketch")
     frame = encode_command(CMD_SET, 1, (500, 0, 250, 0))  # chamber 0 -> pin 2, chamber 2 -> pin 5
     (tmp_path / "Arduino.h").write_text(_ARDUINO_MOCK)

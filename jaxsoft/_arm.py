@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._chain import chain_acceleration
+from ._chain import chain_acceleration, check_plant_config, uniform_links
 from ._errors import ParameterError
 from ._integrate import SOLVER_NAMES, hold_solve
 from ._pneumatic import validate_params
@@ -164,12 +164,7 @@ class SoftArm:
     act_dim = 1
 
     def __post_init__(self):
-        if not (isinstance(self.period_s, (int, float)) and self.period_s > 0 and jnp.isfinite(self.period_s)):
-            raise ParameterError(f"period_s must be a positive finite number of seconds, got {self.period_s!r}")
-        if not (isinstance(self.n_links, int) and 1 <= self.n_links <= 64):
-            raise ParameterError(f"n_links must be an integer in [1, 64], got {self.n_links!r}")
-        if not (isinstance(self.n_substeps, int) and 1 <= self.n_substeps <= 10000):
-            raise ParameterError(f"n_substeps must be an integer in [1, 10000], got {self.n_substeps!r}")
+        check_plant_config(self.period_s, self.n_links, self.n_substeps, max_links=64, max_substeps=10000)
         if self.solver not in SOLVER_NAMES:
             raise ParameterError(f"solver must be one of {SOLVER_NAMES}, got {self.solver!r}")
 
@@ -180,12 +175,7 @@ class SoftArm:
         return ArmState(q=zeros, qd=zeros)
 
     def _geometry(self, params):
-        n = self.n_links
-        seg = params.length_m / n
-        lengths = jnp.full((n,), seg)
-        masses = jnp.full((n,), params.mass_kg / n)
-        rot = masses * (seg**2 / 12.0 + params.radius_m**2 / 4.0)
-        return lengths, masses, rot
+        return uniform_links(params.length_m, params.mass_kg, params.radius_m, self.n_links)
 
     def torque(self, params: ArmParams, action: Float[Array, "1"]) -> Float[Array, ""]:
         """Bending moment (N m) for a (clipped) action, before noise."""

@@ -71,6 +71,30 @@ def link_frames(
     return jnp.stack(mids), base, rot
 
 
+def uniform_links(
+    length_m: Float[Array, ""], mass_kg: Float[Array, ""], radius_m: Float[Array, ""], n_links: int
+) -> tuple[Float[Array, " n"], Float[Array, " n"], Float[Array, " n"]]:
+    """Lengths (m), masses (kg) and rotational inertias (kg m^2) of ``n_links`` equal links of a uniform
+    body: each link a solid cylinder, ``I = m (l^2 / 12 + r^2 / 4)`` about its midpoint."""
+    dtype = jnp.asarray(length_m).dtype
+    seg = length_m / n_links
+    lengths = jnp.full((n_links,), seg, dtype)
+    masses = jnp.full((n_links,), mass_kg / n_links, dtype)
+    return lengths, masses, masses * (seg**2 / 12.0 + radius_m**2 / 4.0)
+
+
+def check_plant_config(period_s, n_links, n_substeps, max_links: int, max_substeps: int) -> None:
+    """Raise ``ParameterError`` for a bad static plant configuration, naming the field and its range."""
+    from ._errors import ParameterError
+
+    if not (isinstance(period_s, (int, float)) and period_s > 0 and jnp.isfinite(period_s)):
+        raise ParameterError(f"period_s must be a positive finite number of seconds, got {period_s!r}")
+    if not (isinstance(n_links, int) and 1 <= n_links <= max_links):
+        raise ParameterError(f"n_links must be an integer in [1, {max_links}], got {n_links!r}")
+    if not (isinstance(n_substeps, int) and 1 <= n_substeps <= max_substeps):
+        raise ParameterError(f"n_substeps must be an integer in [1, {max_substeps}], got {n_substeps!r}")
+
+
 def _rate_map(n_links: int, bend_dims: int, dtype) -> Float[Array, "dof dof"]:
     """Map from joint rates to absolute link rotation rates (block lower-triangular ones)."""
     lower = jnp.tril(jnp.ones((n_links, n_links), dtype=dtype))

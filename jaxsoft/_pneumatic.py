@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._chain import chain_acceleration, link_frames
+from ._chain import chain_acceleration, check_plant_config, link_frames, uniform_links
 from ._errors import ParameterError
 from ._integrate import hold_solve
 from ._types import Array, Float, PRNGKeyArray
@@ -148,12 +148,7 @@ class FourChamberRobot:
     act_dim = 2
 
     def __post_init__(self):
-        if not (isinstance(self.period_s, (int, float)) and self.period_s > 0 and jnp.isfinite(self.period_s)):
-            raise ParameterError(f"period_s must be a positive finite number of seconds, got {self.period_s!r}")
-        if not (isinstance(self.n_links, int) and 1 <= self.n_links <= 32):
-            raise ParameterError(f"n_links must be an integer in [1, 32], got {self.n_links!r}")
-        if not (isinstance(self.n_substeps, int) and 1 <= self.n_substeps <= 1000):
-            raise ParameterError(f"n_substeps must be an integer in [1, 1000], got {self.n_substeps!r}")
+        check_plant_config(self.period_s, self.n_links, self.n_substeps, max_links=32, max_substeps=1000)
 
     @property
     def dof(self) -> int:
@@ -168,13 +163,7 @@ class FourChamberRobot:
 
     # --- model pieces -------------------------------------------------------------------------
     def _geometry(self, params):
-        n = self.n_links
-        dtype = jnp.asarray(params.length_m).dtype
-        seg = params.length_m / n
-        lengths = jnp.full((n,), seg, dtype)
-        masses = jnp.full((n,), params.mass_kg / n, dtype)
-        rot = masses * (seg**2 / 12.0 + params.radius_m**2 / 4.0)
-        return lengths, masses, rot
+        return uniform_links(params.length_m, params.mass_kg, params.radius_m, self.n_links)
 
     def potential(self, params: FourChamberParams, q: Float[Array, " dof"]) -> Float[Array, ""]:
         """Elastic energy (J); for a uniform bend ``th`` it sums to ``k (th^2/2 + c.th |th|/3 + s th^4/4)``."""

@@ -61,6 +61,7 @@ from .plants import PlantEntry as PlantEntry
 from .plants import PlantState as PlantState
 from .plants import TRAJECTORY_NAMES as TRAJECTORY_NAMES
 from .plants import SoftArm as SoftArm
+from .plants import ElasticaArm as ElasticaArm
 from .plants import arm_grid as arm_grid
 from .plants import arm_params as arm_params
 from .plants import chamber_commands as chamber_commands

@@ -28,7 +28,7 @@ N_DATA = 1000  # as the study, so the identification compiled here is the study'
 @functools.lru_cache(maxsize=None)
 def _one_link_data():
     """1000 periods of random smooth actuation on the nominal arm as a 1-link chain, no actuation noise."""
-    arm = jaxsoft.SoftArm(n_links=1)
+    arm = jaxsoft.SoftArm(n_links=1, joints="base")
     params = jaxsoft.arm_params(10e3, 0.5, actuation_noise=0.0)
     acts = jaxsoft.random_smooth_actions(jax.random.PRNGKey(0), N_DATA, 1, 0.1, low=0.0, high=0.75)
     obs = jax.jit(jaxsoft.rollout, static_argnums=0)(arm, params, acts, jax.random.PRNGKey(1))
@@ -83,7 +83,7 @@ def test_cc_tracks_on_its_own_model():
     2 % of the working space on average; without the dynamic terms (B = C = 0: statics plus integral)
     the error is several times larger, so the feedforward does the tracking."""
     params = jaxsoft.arm_params(10e3, 0.5, actuation_noise=0.0)
-    arm = jaxsoft.SoftArm(n_links=1)
+    arm = jaxsoft.SoftArm(n_links=1, joints="base")
     ctrl, p = _cc(params)
     tg = jnp.asarray(sim_test_trajectory(80), jnp.float32)
     run = jax.jit(jax.vmap(functools.partial(closed_loop, arm, ctrl), in_axes=(None, 0, None, None)))

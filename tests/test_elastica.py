@@ -59,22 +59,27 @@ def rod_step_response():
 
 
 def test_prb_step_response_within_its_discretisation_error_of_elastica(rod_step_response):
-    """The tolerance is derived, not measured: the N-link chain converges to first order in 1/N (shown by
-    test_plants' convergence test), so Richardson's estimate of its error is 2 |theta_N - theta_2N|; the
-    rod's own discretisation error is at most its clamped element's share, theta_final / n_elements (the
-    static test above). Their sum bounds the chain-rod difference, pointwise (max) and in RMS."""
+    """The tolerance is derived, not measured: the N-link chain with joints at its segments' midpoints
+    converges at second order in 1/N (test_plants' convergence test), so Richardson's estimate of its error
+    is (4 / 3) |theta_N - theta_2N|; the rod's own discretisation error is at most its clamped element's
+    share, theta_final / n_elements (the static test above), and the chain's shear factor phi
+    (``k = E I / L / (1 + phi)``, which a pure moment does not load) adds phi theta_final. Their sum bounds
+    the chain-rod difference, pointwise (max) and in RMS."""
     p, tips = rod_step_response
     assert tips.shape == (40,)
     prb = {n: prb_response(p, ACTION, 4.0, 0.1, n) for n in (2, 4, 8)}
-    rod_err = abs(float(tips[-1])) / N_ELEMENTS
+    phi = 10e3 * math.pi * 0.01**4 / 4 / 0.2 / float(p.bend_stiffness) - 1.0
+    rod_err = abs(float(tips[-1])) * (1.0 / N_ELEMENTS + phi)
     for n in (2, 4):
         d = _diff_stats(prb[n], tips)
-        richardson = 2.0 * (prb[n] - prb[2 * n])
+        richardson = 4.0 / 3.0 * (prb[n] - prb[2 * n])
         assert d["max_rad"] <= np.max(np.abs(richardson)) + rod_err, (n, d)
         assert d["rms_rad"] <= np.sqrt(np.mean(richardson**2)) + rod_err, (n, d)
-    # More links bring the chain closer to the rod (measured RMS 0.35 / 0.15 / 0.06 rad at 2 / 4 / 8 links).
-    d2, d4, d8 = (_diff_stats(prb[n], tips)["rms_rad"] for n in (2, 4, 8))
-    assert d8 < d4 < d2
+    # The midpoint chain (4 links, the default) is closer to the rod than the base-jointed chain of the
+    # first releases (measured at 30 elements: RMS 3.3 % against 6.0 % of 2.4 rad, most of the rest the
+    # rod's static 1/n and the shear factor).
+    base4 = prb_response(p, ACTION, 4.0, 0.1, 4, joints="base")
+    assert _diff_stats(prb[4], tips)["rms_rad"] < _diff_stats(base4, tips)["rms_rad"]
 
 
 def test_host_controller_drives_the_rod_with_one_compiled_step():

@@ -96,7 +96,7 @@ def test_chain_converges_as_links_grow():
     key = jax.random.PRNGKey(0)
     tips = {}
     for n, sub in ((1, 20), (2, 20), (4, 20), (8, 80)):
-        arm = SoftArm(n_links=n, n_substeps=sub)
+        arm = SoftArm(n_links=n, n_substeps=sub, joints="base")
         tips[n] = float(jax.jit(lambda p: jaxsoft.rollout(arm, p, actions, key))(params)[-1, 0])
     d1, d2, d3 = abs(tips[2] - tips[1]), abs(tips[4] - tips[2]), abs(tips[8] - tips[4])
     assert d2 < d1 and d3 < d2, tips
@@ -107,7 +107,7 @@ def test_chain_converges_as_links_grow():
 def test_linear_steady_state_matches_k_q_equals_tau():
     # arm: uniform moment tau, stiffness k -> tip angle tau / k for any number of links
     for n in (1, 3):
-        arm = SoftArm(n_links=n, n_substeps=20)
+        arm = SoftArm(n_links=n, n_substeps=60)
         p = _quiet(jaxsoft.arm_params(12.5e3, 0.375))
         obs = jax.jit(lambda pp: jaxsoft.rollout(arm, pp, jnp.full((40, 1), 0.3), jax.random.PRNGKey(0)))(p)
         expected = 0.3 * float(p.max_torque / p.bend_stiffness)
@@ -216,3 +216,39 @@ def test_softest_arm_survives_full_actuation_reversal():
     obs = np.asarray(jax.jit(lambda pp: jaxsoft.rollout(arm, pp, actions, jax.random.PRNGKey(0)))(p))
     assert np.all(np.isfinite(obs))
     assert obs[9, 0] > 6.0 and obs[19, 0] < -6.0  # curls past a full turn each way (tau / k is about 7.8 rad)
+
+
+def _first_mode(n_links, joints):
+    from jaxsoft.studies._elastica import prb_first_mode
+
+    return prb_first_mode(jaxsoft.arm_params(10e3, 0.5), n_links, joints=joints)
+
+
+def test_midpoint_joints_converge_at_second_order_base_joints_at_first():
+    """The first bending mode of the N-link chain against its continuum limit, the Euler-Bernoulli cantilever
+    with the chain's stiffness ``k = E I / L / (1 + phi)`` (``omega_EB / sqrt(1 + phi)``): joints at the
+    segments' midpoints (the midpoint rule) cut the error about 4x from 2 to 4 links, joints at their bases
+    (the left-endpoint rule) about 2x (measured 4.5x and 1.7x)."""
+    from jaxsoft.studies._elastica import cantilever_first_mode
+
+    p = jaxsoft.arm_params(10e3, 0.5)
+    phi = 10e3 * np.pi * 0.01**4 / 4 / 0.2 / float(p.bend_stiffness) - 1.0
+    limit = cantilever_first_mode(p) / np.sqrt(1.0 + phi)
+    err = {(j, n): abs(_first_mode(n, j) - limit) for j in ("base", "midpoint") for n in (2, 4)}
+    assert err["midpoint", 2] / err["midpoint", 4] > 3.0, err
+    assert err["base", 2] / err["base", 4] < 2.5, err
+    assert err["midpoint", 4] < 0.2 * err["base", 4], err  # 0.018 against 0.277 rad/s
+
+
+def test_midpoint_links_keep_the_static_bend_and_the_moving_mass():
+    from jaxsoft.plants._chain import midpoint_links
+
+    lengths, masses, _ = midpoint_links(jnp.asarray(0.2), jnp.asarray(0.0628), jnp.asarray(0.01), 4)
+    np.testing.assert_allclose(np.asarray(lengths), [0.05, 0.05, 0.05, 0.025], rtol=1e-6)
+    np.testing.assert_allclose(float(masses.sum()), 0.0628 * 0.175 / 0.2, rtol=1e-6)  # the clamped stub is fixed
+    arm = SoftArm(joints="midpoint", n_substeps=60)
+    p = _quiet(jaxsoft.arm_params(10e3, 0.5))
+    tips = jax.jit(lambda pp: jaxsoft.rollout(arm, pp, jnp.full((12, 1), 0.4), jax.random.PRNGKey(0)))(p)
+    assert abs(float(tips[-1, 0]) / float(0.4 * p.max_torque / p.bend_stiffness) - 1.0) < 1e-3  # tau / k, either layout
+    with pytest.raises(jaxsoft.ParameterError, match="joints must be one of"):
+        SoftArm(joints="tip")

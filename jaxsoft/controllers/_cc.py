@@ -85,7 +85,7 @@ class CCModel(NamedTuple):
 
 
 def cc_model_from_arm(params) -> CCModel:
-    """The exact ``B, C, K`` of a one-link arm (``SoftArm(n_links=1)``) with ``params``: a rigid rod
+    """The exact ``B, C, K`` of a one-link arm (``SoftArm(n_links=1, joints="base")``) with ``params``: a rigid rod
     pivoting at its base, ``B = m (L^2 / 3 + r^2 / 4)``, ``C = damping_rate * B``, ``K = k``.
 
     For the multi-link arm this is only the first-principles guess that starts the identification.

@@ -11,6 +11,7 @@ from ._arm import ARM_WORKSPACE_RAD as ARM_WORKSPACE_RAD
 from ._arm import ArmParams as ArmParams
 from ._arm import ArmState as ArmState
 from ._arm import SoftArm as SoftArm
+from ._elastica import ElasticaArm as ElasticaArm
 from ._arm import arm_params as arm_params
 from ._arm import arm_trajectory as arm_trajectory
 from ._memory_figures import memory_figures as memory_figures

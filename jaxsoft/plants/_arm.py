@@ -6,7 +6,8 @@ moment ``tau = a * max_torque`` (a muscle along the whole body), ``a`` in [-1, 1
 of +-0.05 as in the authors' sister code. The observation is the tip bending angle (rad); the working space
 is 0 to 2.4 rad.
 
-The N-link chain is the pseudo-rigid-body discretisation: joint stiffness ``N k``, so
+The N-link chain is the pseudo-rigid-body discretisation: N equal segments, each one's compliance a joint
+of stiffness ``N k`` at its midpoint (``joints="midpoint"``, the default) or its base, so
 that a uniform bend has the whole-body stiffness ``k`` for every N; ``N = 1`` is the constant-curvature (CC)
 model ``B q'' + C q' + K q = tau`` of Eq. 6.
 
@@ -30,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._chain import chain_acceleration, check_plant_config, uniform_links
+from ._chain import JOINT_LAYOUTS, chain_acceleration, chain_links, check_plant_config
 from .._errors import ParameterError
 from ._integrate import SOLVER_NAMES, hold_solve
 from ._pneumatic import validate_params
@@ -148,17 +149,27 @@ class SoftArm:
     Attributes:
         period_s: control period (s); 1 s in the authors' sister code.
         n_links: links of the PRB chain; 1 is the CC model.
-        n_substeps: integrator steps per period. The 4-link chain's fastest mode at rest is about
-            34 rad/s (20 steps would do), but the softest arm of the grid (5 kPa) swinging at full
-            actuation from +7.5 to -7.6 rad goes unstable at 20 steps; 40 are stable over the whole grid
-            and the full action range. Use more for more links.
+        n_substeps: integrator steps per period. The 4-link midpoint chain's fastest mode at rest is
+            about 49 rad/s (34 with joints at the bases), and the softest arm of the grid (5 kPa) swinging at
+            full actuation from +7.9 to -7.9 rad needs 60 steps per second (40 did for the base layout); use
+            more for more links.
         solver: ``"tsit5"`` (default) or ``"kvaerno3"``.
+        joints: where each segment's joint sits: ``"midpoint"`` (default; see
+            :func:`jaxsoft.plants._chain.midpoint_links`) or ``"base"`` (the first releases' layout). The
+            midpoint chain converges to the continuum rod at second order in ``1 / N`` (its first mode 1.39
+            rad/s at 4 links against the Euler-Bernoulli cantilever's 1.39 and the base layout's 1.10), and
+            on the 25 PyElastica rods it is 0.63 % of the working space from the rod in RMS where the base
+            layout is 3.3 % (``docs/elastica.md``).
+        forward_mode: differentiate the integration in forward mode (``jax.jacfwd`` w.r.t. a few
+            parameters; reverse mode is then unavailable). Default: reverse mode.
     """
 
     period_s: float = 1.0
     n_links: int = 4
-    n_substeps: int = 40
+    n_substeps: int = 60
     solver: str = "tsit5"
+    joints: str = "midpoint"
+    forward_mode: bool = False
 
     obs_dim = 1
     act_dim = 1
@@ -167,6 +178,8 @@ class SoftArm:
         check_plant_config(self.period_s, self.n_links, self.n_substeps, max_links=64, max_substeps=10000)
         if self.solver not in SOLVER_NAMES:
             raise ParameterError(f"solver must be one of {SOLVER_NAMES}, got {self.solver!r}")
+        if self.joints not in JOINT_LAYOUTS:
+            raise ParameterError(f"joints must be one of {JOINT_LAYOUTS}, got {self.joints!r}")
 
     def init(self, params: ArmParams) -> ArmState:
         """Arm at rest, straight."""
@@ -175,7 +188,7 @@ class SoftArm:
         return ArmState(q=zeros, qd=zeros)
 
     def _geometry(self, params):
-        return uniform_links(params.length_m, params.mass_kg, params.radius_m, self.n_links)
+        return chain_links(self.joints, params.length_m, params.mass_kg, params.radius_m, self.n_links)
 
     def torque(self, params: ArmParams, action: Float[Array, "1"]) -> Float[Array, ""]:
         """Bending moment (N m) for a (clipped) action, before noise."""
@@ -211,7 +224,7 @@ class SoftArm:
         tau = params.max_torque * (jnp.clip(action[0], -1.0, 1.0) + noise)
         q, qd = hold_solve(
             self._vector_field, (state.q, state.qd), (params, tau), self.period_s,
-            n_steps=self.n_substeps, solver=self.solver,
+            n_steps=self.n_substeps, solver=self.solver, forward_mode=self.forward_mode,
         )
         new_state = ArmState(q=q, qd=qd)
         obs = self.position(params, new_state)

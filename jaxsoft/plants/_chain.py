@@ -83,6 +83,34 @@ def uniform_links(
     return lengths, masses, masses * (seg**2 / 12.0 + radius_m**2 / 4.0)
 
 
+def midpoint_links(
+    length_m: Float[Array, ""], mass_kg: Float[Array, ""], radius_m: Float[Array, ""], n_links: int
+) -> tuple[Float[Array, " n"], Float[Array, " n"], Float[Array, " n"]]:
+    """Links of a uniform body cut into ``n_links`` equal segments with each segment's compliance lumped in a
+    joint at the segment's *midpoint* (joint ``i`` at ``(i + 1/2) L / n``): a rigid clamped stub ``L / (2n)``
+    (it never moves, so it is left out), ``n - 1`` links of ``L / n`` and a tip link of ``L / (2n)``.
+
+    Lengths (m), masses (kg, ``mass / L`` per metre) and rotational inertias (kg m^2) of the ``n_links``
+    moving links. Against joints at the segments' bases (:func:`uniform_links`) this is the midpoint rule
+    instead of the left-endpoint rule for the bent shape: the chain's modes converge to the continuum's at
+    second order in ``1 / n`` instead of first (measured in ``docs/elastica.md``).
+    """
+    dtype = jnp.asarray(length_m).dtype
+    seg = length_m / n_links
+    lengths = jnp.concatenate([jnp.full((n_links - 1,), seg, dtype), jnp.full((1,), 0.5 * seg, dtype)])
+    masses = mass_kg / length_m * lengths
+    return lengths, masses, masses * (lengths**2 / 12.0 + radius_m**2 / 4.0)
+
+
+#: Where a chain's joints sit in their segments: ``"base"`` (:func:`uniform_links`) or ``"midpoint"``.
+JOINT_LAYOUTS = ("base", "midpoint")
+
+
+def chain_links(layout: str, length_m, mass_kg, radius_m, n_links: int):
+    """:func:`uniform_links` or :func:`midpoint_links` by ``layout`` (one of :data:`JOINT_LAYOUTS`)."""
+    return (midpoint_links if layout == "midpoint" else uniform_links)(length_m, mass_kg, radius_m, n_links)
+
+
 def check_plant_config(period_s, n_links, n_substeps, max_links: int, max_substeps: int) -> None:
     """Raise ``ParameterError`` for a bad static plant configuration, naming the field and its range."""
     from .._errors import ParameterError

@@ -28,6 +28,7 @@ def hold_solve(
     rtol: float = 1e-6,
     atol: float = 1e-8,
     max_steps: int = 4096,
+    forward_mode: bool = False,
 ):
     """Integrate ``dy/dt = vector_field(t, y, args)`` from 0 to ``duration`` (s) and return ``y(duration)``.
 
@@ -36,6 +37,8 @@ def hold_solve(
     With ``adaptive=True`` a PID step-size controller is used with ``dt0 = duration / n_steps``.
     ``solver`` is ``"tsit5"`` (explicit, 5th order) or ``"kvaerno3"`` (L-stable implicit, 3rd order; for
     multi-link chains, whose relative-joint modes are fast and heavily damped).
+    ``forward_mode=True`` differentiates the solve in forward mode (``diffrax.ForwardMode``): ``jax.jvp`` /
+    ``jax.jacfwd`` then work (cheap for a few parameters) and reverse mode does not.
     """
     duration = jnp.asarray(duration)
     dt0 = duration / n_steps
@@ -57,5 +60,6 @@ def hold_solve(
         saveat=diffrax.SaveAt(t1=True),
         max_steps=steps,
         throw=False,
+        **({"adjoint": diffrax.ForwardMode()} if forward_mode else {}),
     )
     return jax.tree_util.tree_map(lambda leaf: leaf[-1], sol.ys)

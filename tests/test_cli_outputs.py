@@ -84,3 +84,16 @@ def test_a_refused_sweep_writes_nothing_and_the_corrected_one_runs(tmp_path, cap
     assert main(_sweep_args(out, "--random-init", "1-2-4")) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["lstm"]["random_init"] == "1-2-4"
+
+
+def test_elastica_study_rejects_bad_flags_by_name(capsys, monkeypatch):
+    from jaxsoft.cli import main
+    from jaxsoft.studies import _elastica_study
+
+    assert main(["elastica-study", "--parts", "study,nothing"]) == 2
+    assert "--parts must list study and/or fidelity" in capsys.readouterr().err
+    assert main(["elastica-study", "--elements", "3"]) == 2
+    assert "--elements must be >= 4" in capsys.readouterr().err
+    monkeypatch.setattr(_elastica_study, "elastica_available", lambda: False)
+    assert main(["elastica-study", "--quick"]) == 2
+    assert 'pip install "jaxsoft[elastica]"' in capsys.readouterr().err

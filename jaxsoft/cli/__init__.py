@@ -29,6 +29,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("jaxsoft.cli.sweep", "vmapped sweeps over w and robot variants"),
     "bench": ("jaxsoft.cli.bench", "throughput and latency benchmarks (JSON)"),
     "adapt": ("jaxsoft.cli.adapt", "adaptive hybrid weight, gradients w.r.t. w, LSTM fine-tuned through the population"),
+    "elastica-study": ("jaxsoft.cli.elastica_study", "the simulation study on PyElastica rods, and the PRB arm's fidelity to the rod"),
     "controllers": ("jaxsoft.cli.controllers", "every controller (LSTM, GRU, K, Jacobian, ARX, hybrids, CC) on every robot"),
 }
 

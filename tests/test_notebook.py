@@ -10,7 +10,7 @@ from test_sweep_common import tiny_sweep_dir
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "analysis.ipynb"
 
 
-def _execute(results: Path, figures: Path, monkeypatch) -> dict:
+def _execute(results: Path, figures: Path, monkeypatch, n_images: int = 3) -> dict:
     figures.mkdir(parents=True, exist_ok=True)
     monkeypatch.setenv("JAXSOFT_RESULTS", str(results))
     monkeypatch.setenv("JAXSOFT_FIGURES", str(figures))
@@ -19,7 +19,7 @@ def _execute(results: Path, figures: Path, monkeypatch) -> dict:
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]
-    assert len(images) == 3  # the three figures are shown inline
+    assert len(images) == n_images  # the figures are shown inline (the rod study's only where there is one)
     for name in ("error_vs_w.png", "error_material_plane.png", "best_w_distribution.png"):
         assert (figures / name).stat().st_size > 5000, name
     return json.loads((figures / "analysis_summary.json").read_text())
@@ -30,6 +30,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     got = _execute(sweep, tmp_path, monkeypatch)
     ref = json.loads((sweep / "summary.json").read_text())
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
+    assert got["elastica_study"] is None  # no rod study in a sweep folder
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -50,12 +51,22 @@ def _fake_reproduce(out: Path) -> None:
             for e in (5e3, 15e3) for nu in (0.25, 0.75)]
     (out / "stages" / "sim_study.json").write_text(json.dumps({"stage": "sim_study", "result": {"per_arm": arms}}))
     (out / "results.json").write_text("{}")
+    rods = [{"E_pa": e, "nu": nu, "Hybrid": st(2.0), "CC": st(3.0 + nu), "Adaptive": st(1.5)}
+            for e in (5e3, 15e3) for nu in (0.25, 0.75)]
+    fid = [{"analytic_base": 5.0, "analytic_midpoint": 3.0, "fitted": 1.0 + i} for i in range(4)]
+    rod_study = {"study": {"Hybrid": st(2.0), "CC": st(3.5), "Adaptive": st(1.5), "per_arm": rods},
+                 "fidelity": {"per_arm": fid, "summary": {"analytic_base": {"mean": 5.0}, "analytic_midpoint": {"mean": 3.0},
+                                                           "fitted": {"mean": 2.5}}}}
+    (out / "stages" / "elastica_study.json").write_text(json.dumps({"stage": "elastica_study", "result": rod_study}))
 
 
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=4)
     assert got["kind"] == "reproduce" and got["weights"] == [0.0, 0.1, 0.5]
+    assert got["elastica_study"] == {"Hybrid": 2.0, "CC": 3.5, "Adaptive": 1.5,
+                                     "fidelity_mean": {"analytic_base": 5.0, "analytic_midpoint": 3.0, "fitted": 2.5}}
+    assert (tmp_path / "fig" / "elastica_study.png").stat().st_size > 5000
     assert got["best_w_of_population"] == {"alpha": 0.1, "beta": 0.5, "arm": 0.1}
     assert got["best_w_counts"]["arm"] == {"0.0": 0, "0.1": 4, "0.5": 0}
     # alpha0 ran only the LSTM, alpha1 both: alpha1's mean error at w = 0.1 is (3.5 + 3.3) / 2

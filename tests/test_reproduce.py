@@ -51,6 +51,8 @@ def test_quick_results_json_layout(quick_run):
     assert r["beyond"]["controllers"] == {"available": False, "reason": "not run in --quick (minutes of work): run "
                                                                         "`jaxsoft controllers --quick`"}
     assert r["beyond"]["adaptive"]["available"] is False and "jaxsoft adapt --quick" in r["beyond"]["adaptive"]["reason"]
+    assert r["elastica_study"] == {"available": False, "reason": "not run in --quick (minutes of work): run "
+                                                                 "`jaxsoft elastica-study --quick`"}
     for model in r["plant_models"]:
         for row in TABLE2_ROWS:
             assert all(_finite_ms(r["plants"][model]["table2"][row][t]) for t in "AB"), (model, row)
@@ -71,7 +73,8 @@ def test_quick_report_and_figures(quick_run):
     for needle in ("Table 2", "Table 3", "Table 4", "Table 1", "Fig. 5B", "Wall time per stage", "3.4 +- 2.7",
                    "8.7 +- 7.5", "Definitions", "Configuration", "Simulation study: hybrid vs CC",
                    "**Comparison with the paper.** Ours: the hybrid", "## Both plant models side by side",
-                   "Plant model of the detailed sections below: **memory**"):
+                   "Plant model of the detailed sections below: **memory**",
+                   "## Simulation study on PyElastica rods (the paper's plant)"):
         assert needle in report, needle
     for png in ("trajectories.png", "table2_lstm.png", "table2_hybrid.png", "table3.png", "table4.png"):
         assert (out / png).stat().st_size > 10_000, png
@@ -87,7 +90,7 @@ def test_second_run_uses_the_cache(quick_run, capsys):
     capsys.readouterr()
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("cached") == 17 and "running" not in err  # 10 stages of the memory plant, 7 of the other  # no stage recomputed (no timing: a noisy machine)
+    assert err.count("cached") == 18 and "running" not in err  # 11 stages of the memory plant, 7 of the other  # no stage recomputed (no timing: a noisy machine)
     assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")} == before
 
 

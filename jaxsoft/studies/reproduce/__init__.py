@@ -50,12 +50,14 @@ from ._config import ReproduceConfig as ReproduceConfig
 from ._closed_loops import _stage_table2, _stage_table3, _stage_table4
 from ._report import _report, _results_json
 from ._run import _json_default, _Run
+from ._config import ARM_STAGES as ARM_STAGES
 from ._config import BEYOND_STAGES as BEYOND_STAGES
 from ._stages import (
     _stage_adapt,
     _stage_collect,
     _stage_controllers,
     _stage_fig5b,
+    _stage_elastica_study,
     _stage_sim_study,
     _stage_table1,
     _stage_train,
@@ -70,6 +72,7 @@ STUDY_STAGES = {
     "table3": ("collect", "train", "table2", "table3"),
     "table4": ("collect", "train", "table2", "table4"),
     "sim_study": ("sim_study",),
+    "elastica_study": ("elastica_study",),
     "controllers": ("collect", "train", "controllers"),
     "adapt": ("collect", "train", "adapt"),
 }
@@ -83,6 +86,7 @@ _STAGE_FNS = {
     "table3": _stage_table3,
     "table4": _stage_table4,
     "sim_study": _stage_sim_study,
+    "elastica_study": _stage_elastica_study,
     "controllers": _stage_controllers,
     "adapt": _stage_adapt,
 }
@@ -122,7 +126,7 @@ def reproduce(
         main_model = k == 0
         run = _Run(out if main_model else out / model, config, log, model)
         # the simulation study's arm has no plant model: it runs once, with the main model's stages
-        names = [n for n in STAGES if main_model or n not in ("sim_study",) + BEYOND_STAGES]
+        names = [n for n in STAGES if main_model or n not in ARM_STAGES + BEYOND_STAGES]
         by_model[model] = _run_stages(run, names, stages, force, log, timing, "" if main_model else f"{model}/")
     timing["total_s"] = time.perf_counter() - t_start
     flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
@@ -142,7 +146,7 @@ def reproduce(
     atomic_write_text(out / "results.json", json.dumps(res_json, indent=1, default=_json_default))
     atomic_write_text(out / "report.md", _report(by_model[main], timing, config, out, by_model=by_model))
     for model in config.plant_models[1:]:
-        model_stages = dict(by_model[model], sim_study=by_model[main].get("sim_study", {}))
+        model_stages = dict(by_model[model], **{n: by_model[main].get(n, {}) for n in ARM_STAGES})
         atomic_write_text(out / model / "report.md", _report(model_stages, timing, config, out / model,
                                                              model=model))
     log(f"wrote {out / 'report.md'} and {out / 'results.json'} ({timing['total_s']:.1f} s)")

@@ -7,7 +7,10 @@ import dataclasses
 import hashlib
 import json
 
-STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "controllers", "adapt")
+STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "elastica_study",
+          "controllers", "adapt")
+#: Stages of the 1-DOF arm (no four-chamber plant model): run once, with the main model's stages.
+ARM_STAGES = ("sim_study", "elastica_study")
 #: Stages beyond the paper: run on the main plant model only, and not in ``--quick`` (their own commands,
 #: ``jaxsoft controllers --quick`` and ``jaxsoft adapt --quick``, have quick modes).
 BEYOND_STAGES = ("controllers", "adapt")

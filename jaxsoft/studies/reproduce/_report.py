@@ -30,12 +30,26 @@ def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
         "table3": table("table3"),
         "table4": table("table4"),
         "sim_study": sim_out if sim_out else {"available": False},
+        "elastica_study": _elastica_json(stages.get("elastica_study", {})),
         "fig5b": {k: fig5b.get(k) for k in ("alpha_vs_alpha0_mm", "beta_vs_alpha0_mm")},
         "timing_s": timing,
         "config": dataclasses.asdict(config),
         "units": "percent of the working space (fig5b: mm)",
         "beyond": _beyond_json(stages),
     }
+
+
+def _elastica_json(stage: dict) -> dict:
+    """The rod study's headline figures and the PRB fidelity summary (the full figures in the stage cache
+    and ``OUT/elastica_study/``)."""
+    if not stage.get("available"):
+        return {"available": False, "reason": stage.get("reason", "stage not run")}
+    study, fid = stage["study"], stage["fidelity"]
+    return {"available": True,
+            **{c: _ms(study[c]) for c in ("Hybrid", "CC", "Adaptive") if isinstance(study.get(c), dict)},
+            "paper": study["paper"], "per_arm": study["per_arm"],
+            "fidelity": {"summary": fid["summary"], "fitted_damping_rate": fid["fitted_damping_rate"],
+                         "per_arm": fid["per_arm"]}}
 
 
 def _beyond_json(stages: dict) -> dict:
@@ -88,6 +102,7 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path, *, b
     L += _section_table3(stages, config, model)
     L += _section_table4(stages)
     L += _section_sim(stages)
+    L += _section_elastica(stages)
     L += _section_beyond(stages)
     L += _section_timing(timing)
     return "\n".join(L)
@@ -359,6 +374,17 @@ def _section_sim(stages: dict) -> list[str]:
     if scalars:
         L += ["", "Details:", "", "```json", json.dumps(scalars, indent=1, default=str)[:3000], "```"]
     return L + [""]
+
+
+def _section_elastica(stages: dict) -> list[str]:
+    from .._elastica_report import format_elastica_report
+
+    stage = stages.get("elastica_study", {})
+    L = ["## Simulation study on PyElastica rods (the paper's plant)", ""]
+    if not stage.get("available"):
+        return L + [f"Not run: {stage.get('reason', 'stage not run')}.", ""]
+    body = format_elastica_report({"study": stage["study"], "fidelity": stage["fidelity"]}).splitlines()[2:]
+    return L + [line.replace("## ", "### ", 1) if line.startswith("## ") else line for line in body] + [""]
 
 
 def _section_beyond(stages: dict) -> list[str]:

@@ -127,6 +127,22 @@ def _stage_sim_study(run: _Run) -> dict:
     return {"available": True, **res}
 
 
+def _stage_elastica_study(run: _Run) -> dict:
+    """The simulation study on PyElastica rods and the PRB fidelity (``jaxsoft elastica-study``), when the
+    ``elastica`` extra is installed; resumable under ``OUT/elastica_study/``."""
+    from .._elastica_study import elastica_available, run_elastica_study
+    from .._prb_fidelity import prb_fidelity
+
+    if run.config.quick:
+        return _not_in_quick("jaxsoft elastica-study --quick")
+    if not elastica_available():
+        return {"available": False, "_nocache": True,
+                "reason": 'PyElastica is not installed: pip install "jaxsoft[elastica]"'}
+    study = run_elastica_study(seed=run.config.seed, out_dir=run.out, progress=True)
+    fidelity = prb_fidelity(progress=True, cache_dir=run.out / "elastica_study")
+    return {"available": True, "study": study, "fidelity": fidelity}
+
+
 def _not_in_quick(command: str) -> dict:
     return {"available": False, "reason": f"not run in --quick (minutes of work): run `{command}`"}
 

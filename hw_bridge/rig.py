@@ -221,11 +221,10 @@ def _propose(policy, position: np.ndarray | None, config: RigConfig, loop: _Loop
     Raises:
         _Stop: more than ``hold_ticks`` ticks in a row without a usable position.
     """
-    tick = record["tick"]
     if position is not None:
         loop.bad_ticks = 0
         t_c = time.perf_counter()
-        proposed, extras = policy.act(tick, position)
+        proposed, extras = policy.act(record["tick"], position)
         measured = getattr(policy, "last_latency_s", None)
         loop.latencies.append(time.perf_counter() - t_c if measured is None else measured)
         record["controller_latency_s"] = loop.latencies[-1]
@@ -233,13 +232,23 @@ def _propose(policy, position: np.ndarray | None, config: RigConfig, loop: _Loop
         if extras:
             record["controllers"] = extras
         return proposed
+    _count_bad_tick(config, loop, record)
+    return loop.last_safe
+
+
+def _count_bad_tick(config: RigConfig, loop: _Loop, record: dict) -> None:
+    """A tick without a usable position (its faults are in the record): count it as held.
+
+    Raises:
+        _Stop: more than ``hold_ticks`` such ticks in a row.
+    """
     loop.bad_ticks += 1
     loop.handled += len(record["faults"])
     if loop.bad_ticks > config.hold_ticks:
         raise _Stop("safety_stop", f"no usable marker position for {loop.bad_ticks} ticks in a row (limit "
-                                   f"{config.hold_ticks}) at tick {tick}, last fault {record['faults'][-1]}; vented")
+                                   f"{config.hold_ticks}) at tick {record['tick']}, last fault "
+                                   f"{record['faults'][-1]}; vented")
     record["held"] = True
-    return loop.last_safe
 
 
 def _sanitise(proposed: Any, config: RigConfig, loop: _Loop, record: dict) -> np.ndarray:
@@ -258,7 +267,7 @@ def _sanitise(proposed: Any, config: RigConfig, loop: _Loop, record: dict) -> np
 def _drive_valves(valves: ValveBoardClient, policy, pressures: np.ndarray, config: RigConfig, loop: _Loop,
                   record: dict) -> None:
     """Send the set-points and check the ACK (the client retries once within the tick); tell the policy
-    the action really applied.
+    (if any: None when the caller of a host plant is the policy) the action really applied.
 
     Raises:
         _Stop: ``max_missed_acks`` ticks in a row without a valid ACK.
@@ -286,9 +295,10 @@ def _drive_valves(valves: ValveBoardClient, policy, pressures: np.ndarray, confi
     applied = pressures_to_action(ack.applied_bar)
     record["applied_action"] = applied
     loop.last_safe = applied
-    policy.applied(applied)
-    if getattr(policy, "last_observe_s", None) is not None:
-        record["observe_latency_s"] = policy.last_observe_s
+    if policy is not None:
+        policy.applied(applied)
+        if getattr(policy, "last_observe_s", None) is not None:
+            record["observe_latency_s"] = policy.last_observe_s
     if ack.flags & FLAG_WATCHDOG:
         record["faults"].append("valve_watchdog_vented")
 
@@ -307,21 +317,33 @@ def _run_ticks(tracker: NDIClient, valves: ValveBoardClient, policy, ticks: int,
         proposed = _propose(policy, position, config, loop, record)
         pressures = _sanitise(proposed, config, loop, record)
         _drive_valves(valves, policy, pressures, config, loop, record)
-        t_end = clock.now()
-        record["tick_duration_s"] = t_end - record["t_s"]
-        if t_end > t_sched + loop.period_s:
-            loop.misses += 1
-            record["deadline_missed"] = True
+        _end_tick(clock, loop, t_sched)
         loop.finish_record(log, on_tick)
+
+
+def _end_tick(clock, loop: _Loop, t_sched: float) -> None:
+    """Record the tick's duration and whether it ended after its deadline (scheduled start + one period)."""
+    t_end = clock.now()
+    loop.record["tick_duration_s"] = t_end - loop.record["t_s"]
+    if t_end > t_sched + loop.period_s:
+        loop.misses += 1
+        loop.record["deadline_missed"] = True
+
+
+def _vent_for_stop(valves: ValveBoardClient, reason: str) -> tuple[str, bool, list[int] | None]:
+    """Vent (retrying, never raising) at the end of a run; return (the reason, amended when the vent was
+    not acknowledged, whether it was, the applied mbar the board reported)."""
+    vented, final_mbar, vent_error = valves.try_vent()
+    if not vented:
+        reason = reason.replace("; vented", "") + (
+            f"; VENT NOT ACKNOWLEDGED ({vent_error}): the firmware watchdog vents within 3 periods")
+    return reason, vented, final_mbar
 
 
 def _shut_down(tracker: NDIClient, valves: ValveBoardClient, loop: _Loop, log: RunLog | None,
                on_tick) -> RigResult:
     """Vent, log the tick in flight with the stop reason, stop the tracker, close the log; return the result."""
-    vented, final_mbar, vent_error = valves.try_vent()
-    if not vented:
-        loop.reason = loop.reason.replace("; vented", "") + (
-            f"; VENT NOT ACKNOWLEDGED ({vent_error}): the firmware watchdog vents within 3 periods")
+    loop.reason, vented, final_mbar = _vent_for_stop(valves, loop.reason)
     if loop.record is not None:
         loop.record["stop"] = loop.reason
         loop.finish_record(log, on_tick)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -307,6 +306,17 @@ class _Devices:
         for port in self.ports:
             port.close()
 
+    def vent_and_stop_tracking(self) -> tuple[bool, list[int] | None, str]:
+        """Vent (retrying; never raises) and stop the tracker, whichever of them is open; return
+        (vent acknowledged, the applied mbar the board reported or None, the last error text or "")."""
+        if self.valves is not None:
+            result = self.valves.try_vent()
+        else:
+            result = (False, None, "the valve board was not opened yet")
+        if self.tracker is not None:
+            self.tracker.close()
+        return result
+
 
 def _open_virtual(cfg: SessionConfig, plant, params, period_s: float, tracker_timeout: float,
                   valve_timeout: float, devices: _Devices) -> None:
@@ -342,9 +352,10 @@ def _open_serial(cfg: SessionConfig, tracker_timeout: float, valve_timeout: floa
     devices.tracker = tracker
 
 
-def _calibrate(cfg: SessionConfig, devices: _Devices, log_dir: str, period_s: float, stop: StopSignals):
-    """The calibration: a file, the routine (saved in the log folder; a stop signal ends it, vented), or
-    (virtual rig only) the exact simulated transform. Return (calibration, a description of its source)."""
+def _calibrate(cfg: SessionConfig, devices: _Devices, save_path: str | None, period_s: float, stop: StopSignals):
+    """The calibration: a file, the routine (saved to ``save_path`` unless None; a stop signal ends it,
+    vented), or (virtual rig only) the exact simulated transform. Return (calibration, a description of its
+    source)."""
     tracker, valves, clock = devices.tracker, devices.valves, devices.clock
     if cfg.calibration_file:
         return PlaneCalibration.load(cfg.calibration_file), os.fspath(cfg.calibration_file)
@@ -364,10 +375,30 @@ def _calibrate(cfg: SessionConfig, devices: _Devices, log_dir: str, period_s: fl
             calibration = run_calibration(read, apply)
         finally:
             valves.vent()
-        calibration.save(os.path.join(log_dir, "calibration.json"))  # this run's own (new) folder
+        if save_path is not None:
+            calibration.save(save_path)
         return calibration, "routine"
     # only the virtual rig gets here (_check_config asks the real rig for a file or the routine)
     return devices.rig.true_calibration, "virtual rig (exact transform)"
+
+
+def _open_and_calibrate(cfg: SessionConfig, plant, params, period_s: float, timeouts, devices: _Devices,
+                        stop: StopSignals, calibration_path: str | None):
+    """Open the devices (virtual or serial, into ``devices``) and calibrate (the routine's result saved to
+    ``calibration_path`` unless None); return (calibration, a description of its source).
+
+    Raises:
+        RunInterrupted: a stop signal arrived (checked after each step).
+    """
+    tracker_timeout, valve_timeout = timeouts
+    if cfg.virtual:
+        _open_virtual(cfg, plant, params, period_s, tracker_timeout, valve_timeout, devices)
+    else:
+        _open_serial(cfg, tracker_timeout, valve_timeout, devices)
+    stop.check("during start-up (devices open)")
+    calibration = _calibrate(cfg, devices, calibration_path, period_s, stop)
+    stop.check("during start-up (calibrated)")
+    return calibration
 
 
 def _warm_up(host) -> float:
@@ -382,14 +413,9 @@ def _start_up(cfg: SessionConfig, plant, params, host, desc: dict, rig_config: R
     Raises:
         RunInterrupted: a stop signal arrived (checked after each step).
     """
-    tracker_timeout, valve_timeout = timeouts
-    if cfg.virtual:
-        _open_virtual(cfg, plant, params, rig_config.period_s, tracker_timeout, valve_timeout, devices)
-    else:
-        _open_serial(cfg, tracker_timeout, valve_timeout, devices)
-    stop.check("during start-up (devices open)")
-    calibration, cal_source = _calibrate(cfg, devices, log.directory, rig_config.period_s, stop)
-    stop.check("during start-up (calibrated)")
+    # the routine's calibration goes to this run's own (new) log folder
+    calibration, cal_source = _open_and_calibrate(cfg, plant, params, rig_config.period_s, timeouts, devices,
+                                                  stop, os.path.join(log.directory, "calibration.json"))
     if host is not None:
         desc["compile_s"] = _warm_up(host)
     stop.check("during start-up (controller compiled)")
@@ -401,14 +427,9 @@ def _start_up(cfg: SessionConfig, plant, params, host, desc: dict, rig_config: R
 def _end_before_first_tick(devices: _Devices, log: RunLog, status: str, reason: str,
                            signal_name: str | None = None) -> RigResult:
     """Vent what start-up opened, stop the tracker and close the log: a run that ends before its first tick."""
-    if devices.valves is not None:
-        vented, final_mbar, vent_error = devices.valves.try_vent()
-    else:
-        vented, final_mbar, vent_error = False, None, "the valve board was not opened yet"
+    vented, final_mbar, vent_error = devices.vent_and_stop_tracking()
     if not vented:
         reason = reason.replace("; vented", "") + f"; not vented ({vent_error})"
-    if devices.tracker is not None:
-        devices.tracker.close()
     log.close({"status": status, "reason": reason, "ticks": 0, "records": 0, "faults": {}, "faults_handled": 0,
                "final_valve_mbar": final_mbar, "vented": vented, "deadline_misses": 0, "schedule_reanchors": 0,
                "signal": signal_name})

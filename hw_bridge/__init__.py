@@ -5,6 +5,7 @@ Modules:
     valve     this project's valve-board protocol and client (sequence number, CRC, ACK)
     rig       the fixed-rate tick loop: tracker -> controller -> valves, safety, stop signals, logging
     session   one ``jaxsoft rig`` run as a library call (controller, devices, start-up, summary)
+    plant     the rig (real or virtual) as a jaxsoft host plant: ``--plant hw_bridge.plant:RigPlant``
     cli       the ``jaxsoft rig`` subcommand (``HELP``, ``add_arguments``, ``run``)
     virtual   simulated Polaris and valve board behind virtual serial ports or ptys (a subpackage)
     firmware/ the Arduino sketch and its safety logic in plain C (host-tested)
@@ -33,6 +34,7 @@ from ._signals import StopSignals as StopSignals
 from .ndi import NDIClient as NDIClient
 from .ndi import ToolReport as ToolReport
 from .ndi import TrackingFrame as TrackingFrame
+from .plant import RigPlant as RigPlant
 from .rig import CollectPolicy as CollectPolicy
 from .rig import RigConfig as RigConfig
 from .rig import RigResult as RigResult

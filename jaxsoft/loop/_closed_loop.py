@@ -153,6 +153,7 @@ def closed_loop_batch(
     robot_axes: Any = 0,
     ctrl_axes: Any = 0,
     chunk: int = 64,
+    pad: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> ClosedLoopResult:
     """Many closed-loop runs, vmapped in chunks of ``chunk`` runs (host loop over chunks).
@@ -166,6 +167,9 @@ def closed_loop_batch(
         keys: ``(N, 2)`` PRNG keys, one per run (never reuse one across runs you want independent).
         robot_axes, ctrl_axes: ``in_axes`` prefix pytrees (entries 0 or ``None``).
         chunk: runs per compiled call; the last chunk is padded by repeating its last run.
+        pad: keep ``chunk`` runs per call even when fewer than ``chunk`` runs are given (padded the same
+            way), so calls of different sizes share one compiled function; by default a call of ``N <
+            chunk`` runs compiles for ``N``.
         progress: called as ``progress(done, total)`` after every chunk.
     Returns:
         :class:`ClosedLoopResult` of numpy arrays with a leading axis ``N``.
@@ -182,7 +186,7 @@ def closed_loop_batch(
         if m is not None and m != n:
             raise ValueError(f"{name} has {m} runs, targets {n}")
     fn = _batched_fn(plant, controller, _axes_key(robot_axes), _axes_key(ctrl_axes))
-    chunk = max(1, min(int(chunk), n))
+    chunk = max(1, int(chunk) if pad else min(int(chunk), n))
     outs = []
     for start in range(0, n, chunk):
         idx = np.minimum(np.arange(start, start + chunk), n - 1)

@@ -10,7 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._errors import ConfigError
-from ...controllers._adaptive import DEFAULT_ADAPTIVE, AdaptiveHybridController, adaptive_params
+from ...controllers._adaptive import (
+    DEFAULT_ADAPTIVE,
+    AdaptiveHybridController,
+    AdaptiveParams,
+    adaptive_params,
+)
 from ...controllers._factory import make_hybrid
 from ...controllers._hybrid import NEVER, HybridController, HybridParams
 from ...loop._closed_loop import closed_loop_batch
@@ -79,6 +84,7 @@ class _Setup:
     names: tuple
     groups: tuple
     targets: np.ndarray  # (NT, T, obs)
+    chunk: int  # runs per compiled call of every forward batch of the study (one compiled shape)
 
     def hybrid_params(self, w, lstm_params=None):
         lp = self.lstm_params if lstm_params is None else lstm_params
@@ -101,9 +107,12 @@ def _setup(config: AdaptConfig, lstm_cfg, lstm_params) -> _Setup:
     kp = kin.default_params(pos_scale=entry.position_scale)
     hybrid, _ = make_hybrid(lstm_cfg, lstm_params, kinematics=kin, kinematics_params=kp)
     pop = entry.population(config)
+    # the evaluation's batch (the fixed grid, the adaptive hybrid, the LSTM alone unless w = 0 is on the grid)
+    n_eval = (len(config.weights) + 1 + (0.0 not in config.weights)) * len(pop.names) \
+        * len(config.trajectories) * config.trials
     return _Setup(entry, plant, lstm_cfg, lstm_params, hybrid, kp, AdaptiveHybridController(hybrid.offline, kin),
                   jax.tree_util.tree_map(np.asarray, pop.params), pop.names, pop.groups,
-                  entry.target_array(config.trajectories, config.n_targets))
+                  entry.target_array(config.trajectories, config.n_targets), max(1, min(config.chunk, n_eval)))
 
 
 def _keys(seed: int, n_robots: int, n_traj: int, n_trials: int) -> np.ndarray:
@@ -114,10 +123,12 @@ def _keys(seed: int, n_robots: int, n_traj: int, n_trials: int) -> np.ndarray:
     return np.asarray(jax.vmap(f)(r.ravel(), j.ravel(), k.ravel())).reshape(n_robots, n_traj, n_trials, 2)
 
 
-def _run_grid(s: _Setup, controller, ctrl_params, ctrl_axes, robot_idx, n_ctrl: int, keys, chunk, progress):
+def _run_grid(s: _Setup, controller, ctrl_params, ctrl_axes, robot_idx, n_ctrl: int, keys, chunk, progress,
+              pad: bool = False):
     """Per-run ``[mean, mean of squares]`` of the step errors, shape ``(n_ctrl, R, NT, NR, 2)``.
 
-    ``ctrl_params`` carries a leading axis ``n_ctrl`` on the leaves where ``ctrl_axes`` is 0."""
+    ``ctrl_params`` carries a leading axis ``n_ctrl`` on the leaves where ``ctrl_axes`` is 0; ``pad`` as
+    :func:`~jaxsoft.loop.closed_loop_batch`."""
     R, NT, NR = len(robot_idx), s.targets.shape[0], keys.shape[2]
     c, r, j, k = np.meshgrid(np.arange(n_ctrl), np.arange(R), np.arange(NT), np.arange(NR), indexing="ij")
     c, r, j, k = c.ravel(), r.ravel(), j.ravel(), k.ravel()
@@ -128,10 +139,28 @@ def _run_grid(s: _Setup, controller, ctrl_params, ctrl_axes, robot_idx, n_ctrl: 
 
     params = _map_axes(take, ctrl_axes, ctrl_params)
     res = closed_loop_batch(s.plant, controller, robots, params, s.targets[j], keys[r, j, k],
-                            robot_axes=0, ctrl_axes=ctrl_axes, chunk=chunk, progress=progress)
+                            robot_axes=0, ctrl_axes=ctrl_axes, chunk=chunk, pad=pad, progress=progress)
     err = tracking_errors_pct(res.positions, s.targets[j], s.entry.workspace, xp=np).astype(np.float64)
     out = np.stack([err.mean(-1), (err**2).mean(-1)], -1)
     return out.reshape(n_ctrl, R, NT, NR, 2)
+
+
+#: ``in_axes`` of the blends of :func:`_run_blend`: ``w0`` and ``adapt`` per run, the rest shared.
+_BLEND_AXES = AdaptiveParams(None, None, 0, None, None, None, 0)
+
+
+def _run_blend(s: _Setup, w0, adapt, hyper: dict, lstm_params, robot_idx, keys, progress):
+    """:func:`_run_grid` of ``len(w0)`` blends in one batch of the adaptive controller: entry ``i`` is the
+    adaptive hybrid with prior ``w0[i]`` if ``adapt[i]``, else the fixed hybrid with ``w = w0[i]`` (the
+    adaptation switched off: the same actions as :class:`HybridController`'s, bit for bit; ``w = 0`` is the
+    LSTM alone, whose actions are already in ``[-1, 1]``). The other hyper-parameters from ``hyper``.
+
+    Every call uses ``s.chunk`` runs per compiled call, so all the study's forward batches (fixed ``w``,
+    adaptive, LSTM alone, before or after fine-tuning) share one compiled closed loop."""
+    w0 = np.asarray(w0, np.float32)
+    ap = s.adaptive_params({k: v for k, v in hyper.items() if k != "w0"}, lstm_params, w0=w0,
+                           adapt=np.asarray(adapt, bool))
+    return _run_grid(s, s.adaptive, ap, _BLEND_AXES, robot_idx, len(w0), keys, s.chunk, progress, pad=True)
 
 
 def _stats(stats: np.ndarray) -> dict:

@@ -11,24 +11,21 @@ import numpy as np
 
 from ...controllers._hybrid import HybridParams
 from ...loop._metrics import tracking_errors_pct
-from ._config import AdaptConfig, _keys, _run_grid, _Setup, _setup, _stats
+from ._config import AdaptConfig, _keys, _run_blend, _run_grid, _Setup, _setup, _stats
 
 
 def _evaluate(s: _Setup, config: AdaptConfig, lstm_params, hyper: dict, progress) -> dict:
-    """Fixed grid and adaptive on every robot of the population. Returns raw arrays."""
+    """Fixed grid, adaptive (and the LSTM alone when ``w = 0`` is not on the grid) on every robot of the
+    population, one batch of one compiled closed loop. Returns raw arrays."""
     R = len(s.names)
     keys = _keys(config.seed, R, len(config.trajectories), config.trials)
-    idx = np.arange(R)
-    ws = np.asarray(config.weights, np.float32)
-    grid = _run_grid(s, s.hybrid, s.hybrid_params(ws, lstm_params), HybridParams(None, None, 0, None),
-                     idx, len(ws), keys, config.chunk, progress("fixed-w grid"))
-    ap = s.adaptive_params(hyper, lstm_params)
-    ad = _run_grid(s, s.adaptive, ap, None, idx, 1, keys, config.chunk, progress("adaptive"))[0]
-    lstm_alone = None
-    if 0.0 not in config.weights:
-        lstm_alone = _run_grid(s, s.hybrid.offline, lstm_params, None, idx, 1, keys, config.chunk,
-                               progress("LSTM alone"))[0]
-    return {"grid": grid, "adaptive": ad, "lstm": lstm_alone, "keys": keys}
+    ws = [float(w) for w in config.weights]
+    extra = [] if 0.0 in ws else [0.0]
+    w0 = ws + [float(hyper["w0"])] + extra
+    adapt = [False] * len(ws) + [True] + [False] * len(extra)
+    res = _run_blend(s, w0, adapt, hyper, lstm_params, np.arange(R), keys, progress("closed loops"))
+    nw = len(ws)
+    return {"grid": res[:nw], "adaptive": res[nw], "lstm": res[nw + 1] if extra else None, "keys": keys}
 
 
 def _summary(s: _Setup, config: AdaptConfig, ev: dict, robot_mask: np.ndarray) -> dict:

@@ -10,7 +10,7 @@ import numpy as np
 
 from ...loop._closed_loop import closed_loop
 from ...loop._metrics import tracking_errors_pct
-from ._config import AdaptConfig, _run_grid, _Setup, _stats
+from ._config import AdaptConfig, _run_blend, _Setup, _stats
 
 
 def finetune_lstm(s: _Setup, config: AdaptConfig, key, progress=None):
@@ -66,9 +66,8 @@ def _finetune(s: _Setup, config: AdaptConfig, ev: dict, hyper: dict, progress) -
     held = [i for i, g in enumerate(s.groups) if g == "variant"][: config.finetune_eval_variants]
     idx = np.asarray(named + held)
     keys = ev["keys"][idx]
-    lstm_after = _run_grid(s, s.hybrid.offline, params, None, idx, 1, keys, config.chunk, progress("LSTM after"))[0]
-    ad_after = _run_grid(s, s.adaptive, s.adaptive_params(hyper, params), None, idx, 1, keys, config.chunk,
-                         progress("adaptive after"))[0]
+    lstm_after, ad_after = _run_blend(s, [0.0, float(hyper["w0"])], [False, True], hyper, params, idx, keys,
+                                      progress("after fine-tuning"))
     ws = list(config.weights)
     lstm_before = ev["grid"][ws.index(0.0)] if ev["lstm"] is None else ev["lstm"]
     groups = np.asarray(s.groups)[idx]

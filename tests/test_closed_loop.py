@@ -156,6 +156,33 @@ def test_batch_over_robots_and_keys_no_recompilation():
     assert not np.allclose(r1.positions[0], r1.positions[1])  # different robots differ
 
 
+def test_batch_pad_shares_one_trace_across_sizes_and_equals_unpadded():
+    traces = []
+
+    @dataclasses.dataclass(frozen=True)
+    class CountingOracle(OracleController):
+        def step(self, params, state, observation, target):
+            traces.append(1)
+            return super().step(params, state, observation, target)
+
+    plant_p, ctrl_p = _linear()
+    gains = jnp.asarray([1.0, 0.9, 0.8, 0.7, 0.6], jnp.float32)
+    axes = OracleParams(A=None, B=None, gain=0)
+    targets = np.stack([trajectory("A", 12) / 30.0 * (1 + 0.1 * i) for i in range(5)])
+    keys = jax.random.split(jax.random.PRNGKey(2), 5)
+    run = lambda n, pad: closed_loop_batch(LinearPlant(), CountingOracle(), plant_p, ctrl_p._replace(gain=gains[:n]),
+                                           targets[:n], keys[:n], robot_axes=None, ctrl_axes=axes, chunk=4, pad=pad)
+    padded = {n: run(n, True) for n in (5, 2, 1)}  # 2 calls of 4, then one call of 4 for 2 runs and for 1 run
+    n_traces = len(traces)
+    for n in (3, 4):
+        padded[n] = run(n, True)
+    assert len(traces) == n_traces  # every size reuses the one compiled shape of 4 runs
+    for n, res in padded.items():
+        assert res.positions.shape == (n, 12, 2)
+        np.testing.assert_allclose(res.positions, run(n, False).positions, rtol=1e-6, atol=1e-6)
+    assert len(traces) > n_traces  # without padding, a call of fewer than 4 runs compiles for its own size
+
+
 def test_batch_rejects_mismatched_sizes():
     plant_p, ctrl_p = _linear()
     with pytest.raises(ValueError, match="keys"):

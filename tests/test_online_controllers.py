@@ -316,6 +316,11 @@ def test_sweep_params_of_a_hybrid_with_the_jacobian_in_place_of_k():
     ("gru", "4-10-128-0.1", "'gru' a GRU"),
     ("sections", ("table", "plots"), "unknown sections ['plots']"),
     ("switch_steps", (100, 500), "switch_steps must lie in [0, n_targets = 400)"),
+    ("plant_models", ("memory", "elastic"), "'plant_models' must list distinct plant models from memory, "
+                                            "quasi_static, got ('memory', 'elastic') (unknown: 'elastic')"),
+    ("plant_models", ("memory", "memory"), "'plant_models' must list distinct plant models"),
+    ("plant_models", (), "'plant_models' must list distinct plant models"),
+    ("rows", ("K", "PID"), "'rows' must list controllers from LSTM, GRU, K"),
 ])
 def test_study_config_errors_name_the_field(field, value, needle):
     from jaxsoft._errors import ConfigError
@@ -332,3 +337,91 @@ def test_controllers_cli_bad_input_is_one_line_and_exit_2(capsys):
     assert main(["controllers", "--quick", "--sections", "table,bogus"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "unknown sections ['bogus']" in err
+
+
+def test_controllers_cli_unknown_plant_model_is_one_line_and_exit_2(capsys):
+    from jaxsoft.cli import main
+
+    assert main(["controllers", "--quick", "--plant-models", "memory,elastic"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "'plant_models'" in err and "unknown: 'elastic'" in err
+
+
+def _tiny_study(**overrides):
+    from jaxsoft.studies._controllers_study import ControllersStudyConfig
+
+    # two rows (each row is one closed-loop compilation per model): K (no identification) and the CC
+    # (identified on each model's own alpha0 run); no network is then trained
+    base = dict(n_samples=300, lstm="1-3-8-0", gru="gru-1-3-8-0", max_epochs=1, cc_steps=20, n_targets=10,
+                switch_steps=(5,), windows=(3,), trials=1, cost_batch=2, cost_repeats=1, sections=("table", "cost"),
+                rows=("CC", "K"))
+    base.update(overrides)
+    return ControllersStudyConfig.quick_config(**base)
+
+
+@pytest.fixture(scope="module")
+def tiny_study():
+    from jaxsoft.studies._controllers_study import run_controllers_study
+
+    return run_controllers_study(_tiny_study())
+
+
+def test_quick_study_runs_every_plant_model_with_its_own_data(tiny_study):
+    """Both plant models by default, each with its own alpha0 data, networks, CC and table; the cost (no
+    plant) once, beside them."""
+    import json
+
+    r = tiny_study
+    assert r["plant_models"] == ["memory", "quasi_static"] == list(r["plants"]) and r["controllers"] == ["K", "CC"]
+    assert "cost" in r and set(r["cost"]["rows"]) == set(r["controllers"])
+    cols = [f"{g} {t}" for g in ("alpha0", "alpha*", "beta*") for t in "AB"]
+    for model, rec in r["plants"].items():
+        assert set(rec) >= {"dataset", "networks", "cc", "table"} and "cost" not in rec and "window" not in rec
+        assert f"model={model!r}" in rec["table"]["plant"]
+        assert list(rec["table"]["rows"]) == r["controllers"] and rec["table"]["columns"] == cols
+        for row in rec["table"]["rows"].values():
+            assert all(np.isfinite(row[c]["mean"]) and row[c]["n_steps"] == 10 * (1 if c.startswith("alpha0") else 3)
+                       for c in cols)
+    mem, qs = r["plants"]["memory"], r["plants"]["quasi_static"]
+    # the models' alpha0 runs differ, so do the CC models identified on them and the online controllers' errors
+    assert mem["cc"]["model"] != qs["cc"]["model"]
+    assert mem["table"]["rows"]["K"]["beta* A"]["mean"] != qs["table"]["rows"]["K"]["beta* A"]["mean"]
+    assert json.loads(json.dumps(r["plants"])) == r["plants"]
+
+
+def test_quick_study_one_model_equals_its_part_of_the_two_model_run(tiny_study):
+    """A study of the quasi-static model alone gives the figures of the two-model run's quasi-static part."""
+    from jaxsoft.studies._controllers_study import run_controllers_study
+
+    one = run_controllers_study(_tiny_study(plant_models=("quasi_static",), sections=("table",)))
+    assert one["plant_models"] == ["quasi_static"] and "cost" not in one
+    assert one["plants"]["quasi_static"]["table"] == tiny_study["plants"]["quasi_static"]["table"]
+    assert one["plants"]["quasi_static"]["cc"] == tiny_study["plants"]["quasi_static"]["cc"]
+
+
+def test_report_has_one_table_per_model_and_computed_comparisons(tiny_study):
+    from jaxsoft.studies._controllers_study import format_controllers_report, table_comparisons
+
+    md = format_controllers_report(tiny_study)
+    assert md.count("### The table on ") == 2 and "## Plant model: memory" in md and "## Plant model: quasi_static" in md
+    assert md.index("## Plant model: memory") < md.index("## Plant model: quasi_static") < md.index("## Cost per step")
+    rows = tiny_study["plants"]["memory"]["table"]["rows"]
+    best = min(rows, key=lambda n: rows[n]["beta* A"]["mean"] + rows[n]["beta* B"]["mean"])
+    assert f"On beta* (mean of A and B) the lowest error is {best}'s" in " ".join(
+        table_comparisons(tiny_study["plants"]["memory"]["table"]))
+    assert "## memory vs quasi_static" in md and "controllers have a higher error on memory than on quasi_static" in md
+
+
+def test_combined_results_of_single_model_runs_keep_each_model():
+    from jaxsoft._errors import ConfigError
+    from jaxsoft.studies._controllers_study import combine_controllers_results
+
+    a = {"config": {"plant_models": ["memory"]}, "plant_models": ["memory"], "plants": {"memory": {"x": 1}},
+         "wall_time_s": 2.0}
+    b = {"config": {"plant_models": ["quasi_static"]}, "plant_models": ["quasi_static"],
+         "plants": {"quasi_static": {"x": 2}}, "wall_time_s": 3.0}
+    both = combine_controllers_results([a, b])
+    assert both["plant_models"] == ["memory", "quasi_static"] == both["config"]["plant_models"]
+    assert both["plants"] == {"memory": {"x": 1}, "quasi_static": {"x": 2}} and both["wall_time_s"] == 5.0
+    with pytest.raises(ConfigError, match="appears twice"):
+        combine_controllers_results([a, a])

@@ -1,5 +1,6 @@
-"""``jaxsoft controllers [--quick] [--json] [--out DIR]``: every controller on every robot (the table, the
-K fit / window study with Table 4's switch runs, the Jacobian rate study, the cost per step)."""
+"""``jaxsoft controllers [--quick] [--json] [--out DIR] [--plant-models memory,quasi_static]``: every
+controller on every robot (the table, the K fit / window study with Table 4's switch runs, the Jacobian rate
+study) on each plant model, and the cost per step."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="reduced smoke version (small networks, one trial)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     parser.add_argument("--out", default=None,
-                        help="folder for controllers.json, controllers.md and the networks' checkpoints")
+                        help="folder for controllers.json, controllers.md and the networks' checkpoints "
+                             "(<model>/lstm.msgpack, <model>/gru.msgpack)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--samples", type=int, default=None, help="alpha0 samples for training (default 20000)")
     parser.add_argument("--lstm", default=None, help="LSTM as a Table 1 label (default 4-10-128-0.1)")
@@ -24,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-epochs", type=int, default=None)
     parser.add_argument("--trials", type=int, default=None)
     parser.add_argument("--sections", default=None, help="comma-separated subset of table,window,rate,cost")
+    from ..plants._pneumatic import MODELS
+
+    parser.add_argument("--plant-models", default=None, metavar="MODELS",
+                        help=f"comma-separated four-chamber plant models to run every section but the cost on, "
+                             f"each with its own data, networks and CC (from {', '.join(MODELS)}; "
+                             f"default {','.join(MODELS)})")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
             overrides[field] = getattr(args, flag)
     if args.sections:
         overrides["sections"] = tuple(s.strip() for s in args.sections.split(",") if s.strip())
+    if args.plant_models is not None:
+        overrides["plant_models"] = tuple(m.strip() for m in args.plant_models.split(",") if m.strip())
     try:
         config = (ControllersStudyConfig.quick_config(**overrides) if args.quick
                   else ControllersStudyConfig(**overrides))

@@ -254,9 +254,10 @@ def tuning_targets(n: int = 200, radius_mm: float = 12.0) -> np.ndarray:
 
 
 def build_pneumatic_cc(positions, actions, *, period_s: float, steps: int = 1500, seed: int = 0,
-                       grid=(0.0, 0.1, 0.3, 1.0, 2.0, 4.0), log: Callable[[str], None] | None = None):
+                       grid=(0.0, 0.1, 0.3, 1.0, 2.0, 4.0), plant=None, log: Callable[[str], None] | None = None):
     """Identify the model on alpha0's run and choose ``I`` on alpha0 (tuning circle, grid ``I = g * mean(k)``
-    per second); returns ``((controller, params), info)`` with the identification and the grid's errors."""
+    per second) in ``plant`` (default ``FourChamberRobot(period_s=period_s)``, the memory model); returns
+    ``((controller, params), info)`` with the identification and the grid's errors."""
     from ..loop._closed_loop import closed_loop_batch
     from ..loop._metrics import step_errors_pct
     from ..plants._pneumatic import FourChamberRobot
@@ -273,7 +274,10 @@ def build_pneumatic_cc(positions, actions, *, period_s: float, steps: int = 1500
     axes = PneumaticCCParams(None, 0, None)
     tg = np.broadcast_to(tuning_targets(), (len(gains), 200, 2))
     keys = jax.random.split(jax.random.PRNGKey(seed + 31), len(gains))
-    res = closed_loop_batch(FourChamberRobot(period_s=period_s), ctrl, named_robots(["alpha0"] * len(gains)), batched,
+    plant = FourChamberRobot(period_s=period_s) if plant is None else plant
+    if abs(float(plant.period_s) - float(period_s)) > 1e-12:
+        raise ConfigError(f"build_pneumatic_cc: plant period {plant.period_s} s differs from period_s {period_s} s")
+    res = closed_loop_batch(plant, ctrl, named_robots(["alpha0"] * len(gains)), batched,
                             tg, keys, ctrl_axes=axes)
     errors = step_errors_pct(res.positions, tg).mean(axis=1)
     best = int(np.argmin(errors))

@@ -4,7 +4,18 @@ four-chamber robots alpha0 / alpha* / beta* and trajectories A and B; with the k
 study (Table 4's switch experiment for every fit), the Jacobian control-rate study, and the cost per step
 of each controller (one robot and batched).
 
-:func:`run_controllers_study` returns one JSON-ready dict (``beyond.controllers`` of ``jaxsoft reproduce``);
+Every part but the cost runs once per plant model (``ControllersStudyConfig.plant_models``, the models of
+``FourChamberRobot(model=...)``): alpha0's data are collected on that model, the networks trained and the
+CC identified on them, and every closed loop runs on that model. The cost per step has no plant and runs
+once.
+
+:func:`run_controllers_study` returns one JSON-ready dict (``beyond.controllers`` of ``jaxsoft reproduce``)::
+
+    {"config", "plant_models": [model, ...], "controllers": [row names],
+     "plants": {model: {"networks", "cc", "table", "window", "rate"}},   # the sections that ran
+     "cost", "wall_time_s", "k_fit_of_every_other_table"}
+
+
 :func:`format_controllers_report` renders it as markdown. The ``jaxsoft controllers`` subcommand is the
 thin entry point. Every closed loop is a :func:`jaxsoft.loop.closed_loop_batch` over runs (robot x
 trajectory x trial), with the same plant-noise keys for every controller (common random numbers), so
@@ -31,13 +42,17 @@ import numpy as np
 
 from .._errors import ConfigError
 
-__all__ = ["ControllersStudyConfig", "run_controllers_study", "format_controllers_report", "SECTIONS"]
+__all__ = ["ControllersStudyConfig", "run_controllers_study", "combine_controllers_results", "format_controllers_report",
+           "alpha0_dataset", "identify_cc", "SECTIONS"]
 
 ALPHAS = ("alpha1", "alpha2", "alpha3")
 BETAS = ("beta1", "beta2", "beta3")
 GROUPS = {"alpha0": ("alpha0",), "alpha*": ALPHAS, "beta*": BETAS}
 BETA3_W = 0.5
 SECTIONS = ("table", "window", "rate", "cost")
+#: Rows of the table (and of the cost section), in order.
+ROWS = ("LSTM", "GRU", "K", "Jacobian", "ARX", "Hybrid LSTM+K", "Hybrid LSTM+Jacobian", "Hybrid LSTM+ARX",
+        "Hybrid GRU+K", "CC")
 #: The paper's Table 4 (alpha1, trajectory B, kinematics only from the switch step), mean and std in %.
 PAPER_TABLE4 = {"100": (8.7, 7.5), "200": (6.1, 5.6), "300": (5.1, 3.9), "350": (3.9, 2.5)}
 PAPER_TABLE4_HYBRID = 4.1
@@ -64,6 +79,10 @@ class ControllersStudyConfig:
         cost_repeats: timed repeats (the median is reported).
         cc_steps: Adam steps of the CC identification.
         sections: which parts to run (subset of ``SECTIONS``).
+        plant_models: the four-chamber plant models to run the study on (``FourChamberRobot(model=...)``,
+            names from ``jaxsoft.plants._pneumatic.MODELS``), in report order.
+        rows: the controllers of the table and the cost section (subset of ``ROWS``, kept in ``ROWS``'
+            order; the window and rate studies always use the LSTM, K and the Jacobian).
     """
 
     quick: bool = False
@@ -83,9 +102,20 @@ class ControllersStudyConfig:
     cost_repeats: int = 7
     cc_steps: int = 1500
     sections: tuple = SECTIONS
+    plant_models: tuple = ("memory", "quasi_static")
+    rows: tuple = ROWS
 
     def __post_init__(self):
         from ..controllers._lstm import LSTMConfig
+        from ..plants._pneumatic import MODELS
+
+        models = (self.plant_models,) if isinstance(self.plant_models, str) else tuple(self.plant_models)
+        bad = [m for m in models if m not in MODELS]
+        if not models or bad or len(set(models)) != len(models):
+            raise ConfigError(f"controllers study field 'plant_models' must list distinct plant models from "
+                              f"{', '.join(MODELS)}, got {self.plant_models!r}"
+                              + (f" (unknown: {', '.join(map(repr, bad))})" if bad else ""))
+        object.__setattr__(self, "plant_models", models)
 
         for name in ("n_samples", "max_epochs", "patience", "trials", "n_targets", "cost_batch", "cost_repeats",
                      "cc_steps"):
@@ -96,6 +126,11 @@ class ControllersStudyConfig:
             raise ConfigError(f"controllers study field 'period_s' must be > 0, got {self.period_s!r}")
         if LSTMConfig.from_label(self.lstm).cell != "lstm" or LSTMConfig.from_label(self.gru).cell != "gru":
             raise ConfigError(f"'lstm' must name an LSTM and 'gru' a GRU (gru-...), got {self.lstm!r}, {self.gru!r}")
+        bad_rows = [r for r in self.rows if r not in ROWS]
+        if bad_rows or not self.rows:
+            raise ConfigError(f"controllers study field 'rows' must list controllers from {', '.join(ROWS)}, "
+                              f"got {self.rows!r}")
+        object.__setattr__(self, "rows", tuple(r for r in ROWS if r in self.rows))
         bad = [s for s in self.sections if s not in SECTIONS]
         if bad:
             raise ConfigError(f"unknown sections {bad}; allowed: {', '.join(SECTIONS)}")
@@ -121,14 +156,25 @@ def _log(msg: str) -> None:
 # --- building blocks ---------------------------------------------------------------------------------
 
 
-def _dataset(c: ControllersStudyConfig):
+def alpha0_dataset(plant, seed: int, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (T + 1, 2) mm, actions (T, 2))``: alpha0's random-actuation run on ``plant`` (a
+    ``FourChamberRobot``) with ``PRNGKey(seed)``, the data the study trains its networks and identifies
+    the CC on."""
     from ..learn._collect import collect
-    from ..plants._pneumatic import FourChamberRobot
     from ..plants._robots import named_robot
 
-    actions, positions = collect(FourChamberRobot(period_s=c.period_s), named_robot("alpha0"),
-                                 jax.random.PRNGKey(c.seed), c.n_samples)
+    actions, positions = collect(plant, named_robot("alpha0"), jax.random.PRNGKey(seed), n_samples)
     return np.asarray(positions), np.asarray(actions)
+
+
+def identify_cc(plant, positions, actions, *, steps: int, seed: int, log: Callable[[str], None] | None = _log):
+    """The CC baseline identified on alpha0's run ``(positions, actions)`` and its integral gain chosen on
+    alpha0 in ``plant`` (``build_pneumatic_cc``): ``((controller, params), info)``. The one path by which
+    the study and ``jaxsoft sweep --controller cc`` obtain the CC."""
+    from ..controllers._cc_pneumatic import build_pneumatic_cc
+
+    return build_pneumatic_cc(positions, actions, period_s=float(plant.period_s), steps=int(steps), seed=int(seed),
+                              plant=plant, log=log)
 
 
 def _train(c: ControllersStudyConfig, label: str, positions, actions):
@@ -188,9 +234,10 @@ def _keys(seed: int, specs: list[dict]):
         base, ROBOT_NAMES.index(s["robot"])), s["trial"]), {"A": 0, "B": 1}[s["traj"]]) for s in specs])
 
 
-def _closed_loops(c: ControllersStudyConfig, ctrl, params, specs: list[dict], period_s: float, label: str,
-                  per_run: Callable[[dict], Any] | None = None) -> np.ndarray:
-    """Per-step errors ``(len(specs), n_targets)`` (%) of ``ctrl`` on the runs ``specs`` (robot, traj, trial).
+def _closed_loops(c: ControllersStudyConfig, model: str, ctrl, params, specs: list[dict], period_s: float, label: str,
+                  per_run: Callable[[dict], Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step errors ``(len(specs), n_targets)`` (%) and actions ``(len(specs), n_targets, 2)`` of ``ctrl``
+    on the runs ``specs`` (robot, traj, trial) in the plant model ``model``.
 
     ``per_run(spec) -> params`` gives per-run parameters (stacked, mapped over axis 0 except the offline
     network's weights); ``None``: ``params`` shared by every run.
@@ -216,9 +263,9 @@ def _closed_loops(c: ControllersStudyConfig, ctrl, params, specs: list[dict], pe
         else:
             run_params, axes = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *stacked), 0
     t0 = time.perf_counter()
-    res = closed_loop_batch(FourChamberRobot(period_s=period_s), ctrl, robots, run_params, targets, _keys(c.seed, specs),
-                            ctrl_axes=axes, chunk=len(specs))
-    _log(f"{label}: {len(specs)} runs x {c.n_targets} ticks at {period_s:g} s in {time.perf_counter() - t0:.1f} s")
+    res = closed_loop_batch(FourChamberRobot(period_s=period_s, model=model), ctrl, robots, run_params, targets,
+                            _keys(c.seed, specs), ctrl_axes=axes, chunk=len(specs))
+    _log(f"[{model}] {label}: {len(specs)} runs x {c.n_targets} ticks at {period_s:g} s in {time.perf_counter() - t0:.1f} s")
     return step_errors_pct(res.positions, targets), np.asarray(res.actions)
 
 
@@ -252,33 +299,35 @@ def _with_robot_w(params):
 def _controllers(c, nets, cc) -> dict[str, tuple]:
     from ..controllers._lstm import LSTMController
 
-    out = {
-        "LSTM": (LSTMController(nets["LSTM"][0]), nets["LSTM"][1]),
-        "GRU": (LSTMController(nets["GRU"][0]), nets["GRU"][1]),
-    }
+    out = {}
+    for net in ("LSTM", "GRU"):
+        if net in nets:
+            out[net] = (LSTMController(nets[net][0]), nets[net][1])
     for name in ("K", "Jacobian", "ARX"):
         out[name] = online_controller(name)
-    for name in ("K", "Jacobian", "ARX"):
-        out[f"Hybrid LSTM+{name}"] = _hybrid(nets["LSTM"], online_controller(name))
-    out["Hybrid GRU+K"] = _hybrid(nets["GRU"], online_controller("K"))
+    if "LSTM" in nets:
+        for name in ("K", "Jacobian", "ARX"):
+            out[f"Hybrid LSTM+{name}"] = _hybrid(nets["LSTM"], online_controller(name))
+    if "GRU" in nets:
+        out["Hybrid GRU+K"] = _hybrid(nets["GRU"], online_controller("K"))
     if cc is not None:
         out["CC"] = cc
-    return out
+    return {name: out[name] for name in c.rows if name in out}
 
 
-def _section_table(c, controllers) -> dict:
+def _section_table(c, model, controllers) -> dict:
     specs = _specs(c, ("alpha0",) + ALPHAS + BETAS)
     rows = {}
     for name, (ctrl, params) in controllers.items():
         per_run = _with_robot_w(params) if name.startswith("Hybrid") else None
-        errors, _ = _closed_loops(c, ctrl, params, specs, c.period_s, f"table: {name}", per_run)
+        errors, _ = _closed_loops(c, model, ctrl, params, specs, c.period_s, f"table: {name}", per_run)
         rows[name] = _grouped(specs, errors)
     return {"rows": rows, "columns": [f"{g} {t}" for g in GROUPS for t in "AB"],
-            "plant": f"four_chamber (FourChamberRobot(period_s={c.period_s:g}), one-link PRB)",
+            "plant": f"four_chamber (FourChamberRobot(period_s={c.period_s:g}, model={model!r}), one-link PRB)",
             "hybrid_w": "0.1 (0.5 for beta3, as the paper's Table 2)", "k_fit": "normalised (the project's default)"}
 
 
-def _section_window(c, nets) -> dict:
+def _section_window(c, model, nets) -> dict:
     """K fits x windows: the hybrid on alpha*, beta* x A, B, and Table 4's switch runs (alpha1, B)."""
     from ..controllers._hybrid import NEVER
 
@@ -293,7 +342,7 @@ def _section_window(c, nets) -> dict:
                 _, kp = kinematics(fit, window)
                 per_run = lambda s, kp=kp, hp=hp: hp._replace(online=kp, w=jnp.asarray(_robot_w(s["robot"]), jnp.float32),  # noqa: E731
                                                        switch_step=jnp.asarray(s.get("switch", NEVER), jnp.int32))
-                errors, actions = _closed_loops(c, ctrl, hp, specs + sw_specs, c.period_s,
+                errors, actions = _closed_loops(c, model, ctrl, hp, specs + sw_specs, c.period_s,
                                                 f"window study: {fit}, {window} pairs", per_run)
                 key = f"{fit}, {window} pairs"
                 rows[key] = _grouped(specs, errors[: len(specs)], {"alpha*": ALPHAS, "beta*": BETAS})
@@ -316,7 +365,7 @@ def _section_window(c, nets) -> dict:
                     "from the switch step; action_jitter: mean |a_t - a_(t-1)| from the switch step on"}
 
 
-def _section_rate(c, nets) -> dict:
+def _section_rate(c, model, nets) -> dict:
     # alpha0's runs are kept (and left out of the groups) so that the runs at the table's period have the
     # table's shapes and reuse its compiled closed loops
     specs = _specs(c, ("alpha0",) + ALPHAS + BETAS)
@@ -328,8 +377,8 @@ def _section_rate(c, nets) -> dict:
             per_run = _with_robot_w(params) if hybrid else None
             label = f"Hybrid LSTM+{name}" if hybrid else name
             for rate, period in c.rates:
-                errors, actions = _closed_loops(c, ctrl, params, specs, float(period), f"rate study: {label} {rate}",
-                                                per_run)
+                errors, actions = _closed_loops(c, model, ctrl, params, specs, float(period),
+                                                f"rate study: {label} {rate}", per_run)
                 row = _grouped(specs, errors, groups)
                 row["action_jitter"] = round(float(np.abs(np.diff(actions, axis=1)).mean()), 4)
                 rows.setdefault(label, {})[rate] = row
@@ -391,40 +440,23 @@ def _section_cost(c, controllers) -> dict:
                           "host_call: one HostController call (numpy in/out, dispatch included), median"}
 
 
-def _cc(c, positions, actions):
-    """The CC baseline identified on alpha0's data, or ``None`` when it is not available."""
-    try:
-        from ..controllers._cc_pneumatic import build_pneumatic_cc
-    except ImportError:
-        return None, None
-    return build_pneumatic_cc(positions, actions, period_s=c.period_s, steps=c.cc_steps, seed=c.seed, log=_log)
+def _networks_needed(c: ControllersStudyConfig) -> set[str]:
+    """The offline networks the configured rows and sections use (the window and rate studies use the LSTM)."""
+    need = {n for n in ("LSTM", "GRU") if any(n in row.replace("+", " ").split() for row in c.rows)}
+    if {"window", "rate"} & set(c.sections):
+        need.add("LSTM")
+    return need
 
 
-def run_controllers_study(config: ControllersStudyConfig | None = None, *, dataset=None, lstm=None,
-                          checkpoint_dir=None) -> dict:
-    """Run the study (see the module docstring); returns a JSON-ready dict with ``config``, ``networks``
-    (Table 1-style test errors of the LSTM and the GRU), ``cc`` (its identification), and one entry per
-    section run: ``table``, ``window``, ``rate``, ``cost``.
-
-    Args:
-        config: the study's configuration (default: the full one).
-        dataset: ``(positions (T + 1, 2), actions (T, 2))`` of alpha0 to train on and identify from (e.g.
-            ``jaxsoft reproduce``'s); ``None``: collected here from ``config``.
-        lstm: ``(LSTMConfig, LSTMParams)`` of an LSTM already trained on ``dataset`` (e.g. reproduce's);
-            ``None``: trained here. The GRU is always trained here, with the same data and budget.
-        checkpoint_dir: if given, the networks trained here are saved there (``lstm.msgpack``, ``gru.msgpack``).
-    """
+def _networks(c: ControllersStudyConfig, model: str, positions, actions, lstm, checkpoint_dir) -> tuple[dict, dict]:
+    """``(nets, networks)``: the LSTM and the GRU of one plant model (``lstm`` given or trained here) and
+    their Table 1-style records."""
     from ..learn._train import evaluate
 
-    c = config or ControllersStudyConfig()
-    t_start = time.perf_counter()
-    if dataset is None:
-        _log(f"collecting {c.n_samples} samples from alpha0 at {c.period_s:g} s")
-        positions, actions = _dataset(c)
-    else:
-        positions, actions = (np.asarray(x) for x in dataset)
     nets, networks = {}, {}
     for name, label in (("LSTM", c.lstm), ("GRU", c.gru)):
+        if name not in _networks_needed(c):
+            continue
         if name == "LSTM" and lstm is not None:
             nets[name] = tuple(lstm)
             ev = evaluate(lstm[0], lstm[1], positions, actions)
@@ -432,29 +464,96 @@ def run_controllers_study(config: ControllersStudyConfig | None = None, *, datas
                               "whole_run_error_pct": round(float(ev["error_pct"]), 3), "train_time_s": None,
                               "source": "given (error over the whole run, not the test split)"}
             continue
+        _log(f"[{model}] training {label}")
         res = _train(c, label, positions, actions)
         nets[name] = (res.config, res.params)
         if checkpoint_dir is not None:
             from ..learn._checkpoint import save_checkpoint
 
-            save_checkpoint(f"{checkpoint_dir}/{name.lower()}.msgpack", res.config, res.params, extra=res.summary())
+            save_checkpoint(f"{checkpoint_dir}/{model}/{name.lower()}.msgpack", res.config, res.params,
+                            extra={**res.summary(), "plant_model": model})
         networks[name] = {"label": label, "test_error_pct": round(res.test_error_pct, 3),
                           "val_error_pct": round(res.val_error_pct, 3), "epochs_run": res.epochs_run,
                           "train_time_s": round(res.train_time_s, 1), "source": "trained here"}
-    cc, cc_info = _cc(c, positions, actions)
+    return nets, networks
+
+
+def _one_model(c: ControllersStudyConfig, model: str, dataset, lstm, checkpoint_dir) -> tuple[dict, dict]:
+    """Every section but the cost on one plant model: ``(record, controllers)``."""
+    from ..plants._pneumatic import FourChamberRobot
+
+    t0 = time.perf_counter()
+    if dataset is None:
+        _log(f"[{model}] collecting {c.n_samples} samples from alpha0 at {c.period_s:g} s")
+        positions, actions = alpha0_dataset(FourChamberRobot(period_s=c.period_s, model=model), c.seed, c.n_samples)
+        source = f"collected here (alpha0, seed {c.seed})"
+    else:
+        positions, actions = (np.asarray(x) for x in dataset)
+        source = "given"
+    nets, networks = _networks(c, model, positions, actions, lstm, checkpoint_dir)
+    cc, cc_info = identify_cc(FourChamberRobot(period_s=c.period_s, model=model), positions, actions,
+                              steps=c.cc_steps, seed=c.seed)
     controllers = _controllers(c, nets, cc)
-    out = {"config": dataclasses.asdict(c), "networks": networks, "cc": cc_info,
-           "controllers": list(controllers),
-           "k_fit_of_every_other_table": "normalised: iterative (5 + 5 Adam steps, lr 0.02), positions / 30.47 mm"}
+    rec = {"dataset": {"n_samples": int(actions.shape[0]), "source": source}, "networks": networks, "cc": cc_info}
     if "table" in c.sections:
-        out["table"] = _section_table(c, controllers)
+        rec["table"] = _section_table(c, model, controllers)
     if "window" in c.sections:
-        out["window"] = _section_window(c, nets)
+        rec["window"] = _section_window(c, model, nets)
     if "rate" in c.sections:
-        out["rate"] = _section_rate(c, nets)
+        rec["rate"] = _section_rate(c, model, nets)
+    rec["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    return rec, controllers
+
+
+def run_controllers_study(config: ControllersStudyConfig | None = None, *, datasets: dict | None = None,
+                          lstms: dict | None = None, checkpoint_dir=None) -> dict:
+    """Run the study (see the module docstring for the returned layout).
+
+    Args:
+        config: the study's configuration (default: the full one, both plant models).
+        datasets: per plant model, ``(positions (T + 1, 2), actions (T, 2))`` of alpha0 on that model to train
+            on and identify from (e.g. ``jaxsoft reproduce``'s); a model missing here is collected from
+            ``config``.
+        lstms: per plant model, ``(LSTMConfig, LSTMParams)`` of an LSTM already trained on that model's dataset
+            (e.g. reproduce's); a model missing here is trained here. The GRU is always trained here, with
+            the same data and budget.
+        checkpoint_dir: if given, the networks trained here are saved there
+            (``<model>/lstm.msgpack``, ``<model>/gru.msgpack``).
+    """
+    c = config or ControllersStudyConfig()
+    datasets, lstms = dict(datasets or {}), dict(lstms or {})
+    unknown = sorted((set(datasets) | set(lstms)) - set(c.plant_models))
+    if unknown:
+        raise ConfigError(f"datasets / lstms given for plant models {unknown} that the study does not run "
+                          f"(plant_models: {', '.join(c.plant_models)})")
+    t_start = time.perf_counter()
+    plants, controllers = {}, {}
+    for model in c.plant_models:
+        plants[model], controllers = _one_model(c, model, datasets.get(model), lstms.get(model), checkpoint_dir)
+    out = {"config": dataclasses.asdict(c), "plant_models": list(c.plant_models), "controllers": list(controllers),
+           "k_fit_of_every_other_table": "normalised: iterative (5 + 5 Adam steps, lr 0.02), positions / 30.47 mm",
+           "plants": plants}
     if "cost" in c.sections:
+        # the step of each controller is the same function of its parameters on every plant model: the
+        # last model's controllers stand for all
         out["cost"] = _section_cost(c, controllers)
     out["wall_time_s"] = round(time.perf_counter() - t_start, 1)
+    return out
+
+
+def combine_controllers_results(results: list[dict]) -> dict:
+    """One study result from several of one plant model each (e.g. ``jaxsoft reproduce``'s per-model stages),
+    in the given order; the first one's config, cost and shared keys, ``plant_models`` and ``plants`` of all."""
+    if not results:
+        raise ConfigError("combine_controllers_results needs at least one result")
+    models = [m for r in results for m in r["plant_models"]]
+    if len(set(models)) != len(models):
+        raise ConfigError(f"combine_controllers_results: a plant model appears twice in {models}")
+    out = dict(results[0])
+    out["config"] = {**results[0]["config"], "plant_models": models}
+    out["plant_models"] = models
+    out["plants"] = {m: r["plants"][m] for r in results for m in r["plant_models"]}
+    out["wall_time_s"] = round(sum(float(r.get("wall_time_s") or 0.0) for r in results), 1)
     return out
 
 
@@ -465,35 +564,92 @@ def _cell(st: dict | None) -> str:
     return "-" if not st else f"{st['mean']:.2f} +- {st['std']:.2f}"
 
 
-def format_controllers_report(result: dict) -> str:
-    """Markdown of :func:`run_controllers_study`'s result."""
-    lines = ["# Every controller on every robot", ""]
-    cfg = result["config"]
-    lines.append(f"Networks trained on {cfg['n_samples']} samples of alpha0 at {cfg['period_s']} s, "
-                 f"{cfg['trials']} trial(s) per robot and trajectory, {cfg['n_targets']} targets. "
-                 f"K fit of every table but the window study: {result['k_fit_of_every_other_table']}.")
-    lines += ["", "Offline networks (Table 1 definition, test split):", "",
-              "| network | label | test error % | epochs |", "| --- | --- | --- | --- |"]
-    for name, n in result["networks"].items():
+def _mean_of(row: dict, keys) -> float | None:
+    vals = [row[k]["mean"] for k in keys if row.get(k)]
+    return float(np.mean(vals)) if len(vals) == len(keys) else None
+
+
+def table_comparisons(table: dict) -> list[str]:
+    """Sentences computed from one plant model's table: the lowest-error row on alpha* and on beta* (mean of
+    A and B), and for each hybrid whether it is below its offline network on beta*."""
+    rows = table["rows"]
+    out = []
+    for g in ("alpha0", "alpha*", "beta*"):
+        keys = [f"{g} A", f"{g} B"]
+        means = {n: m for n, r in rows.items() if (m := _mean_of(r, keys)) is not None}
+        if not means:
+            continue
+        best = min(means, key=means.get)
+        worst = max(means, key=means.get)
+        out.append(f"On {g} (mean of A and B) the lowest error is {best}'s, {means[best]:.2f} %; the highest is "
+                   f"{worst}'s, {means[worst]:.2f} %.")
+    keys = ["beta* A", "beta* B"]
+    for name, r in rows.items():
+        if not name.startswith("Hybrid "):
+            continue
+        net = name.split()[1].split("+")[0]
+        h, n = _mean_of(r, keys), _mean_of(rows.get(net, {}), keys)
+        if h is None or n is None:
+            continue
+        rel = "below" if h < n else "above" if h > n else "equal to"
+        out.append(f"{name} on beta*: {h:.2f} %, {rel} the {net} alone ({n:.2f} %).")
+    return out
+
+
+def model_comparisons(result: dict) -> list[str]:
+    """Sentences computed from the tables of two or more plant models: per row, the beta* error (mean of A
+    and B) on each model, and which rows change order between the first two models."""
+    models = [m for m in result["plant_models"] if "table" in result["plants"].get(m, {})]
+    if len(models) < 2:
+        return []
+    a, b = models[:2]
+    ra, rb = result["plants"][a]["table"]["rows"], result["plants"][b]["table"]["rows"]
+    keys = ["beta* A", "beta* B"]
+    common = [n for n in ra if n in rb and _mean_of(ra[n], keys) is not None and _mean_of(rb[n], keys) is not None]
+    if not common:
+        return []
+    diffs = {n: _mean_of(ra[n], keys) - _mean_of(rb[n], keys) for n in common}
+    up = [n for n in common if diffs[n] > 0]
+    biggest = max(common, key=lambda n: abs(diffs[n]))
+    order_a = sorted(common, key=lambda n: _mean_of(ra[n], keys))
+    order_b = sorted(common, key=lambda n: _mean_of(rb[n], keys))
+    out = [f"On beta* (mean of A and B), {len(up)} of {len(common)} controllers have a higher error on {a} than on "
+           f"{b}; the largest change is {biggest}'s, {_mean_of(rb[biggest], keys):.2f} % on {b} to "
+           f"{_mean_of(ra[biggest], keys):.2f} % on {a}."]
+    if order_a[0] == order_b[0]:
+        out.append(f"{order_a[0]} has the lowest beta* error on both models.")
+    else:
+        out.append(f"The lowest beta* error is {order_a[0]}'s on {a} and {order_b[0]}'s on {b}.")
+    return out
+
+
+def _format_model(model: str, rec: dict) -> list[str]:
+    lines = [f"## Plant model: {model}", "", f"alpha0 data: {rec['dataset']['n_samples']} samples, "
+             f"{rec['dataset']['source']}."]
+    if rec["networks"]:
+        lines += ["", "Offline networks (Table 1 definition, test split):", "",
+                  "| network | label | test error % | epochs |", "| --- | --- | --- | --- |"]
+    for name, n in rec["networks"].items():
         err = n["test_error_pct"] if n["test_error_pct"] is not None else f"{n['whole_run_error_pct']} (whole run)"
         lines.append(f"| {name} | {n['label']} | {err} | {n['epochs_run']} |")
-    if result.get("cc"):
-        lines += ["", f"CC model (identified on alpha0): {result['cc'].get('summary', result['cc'])}"]
-    if "table" in result:
-        t = result["table"]
-        lines += ["", f"## The table (error % of the working space, mean +- std; plant {t['plant']}; "
+    if rec.get("cc"):
+        lines += ["", f"CC model (identified on alpha0): {rec['cc'].get('summary', rec['cc'])}"]
+    if "table" in rec:
+        t = rec["table"]
+        lines += ["", f"### The table on {model} (error % of the working space, mean +- std; plant {t['plant']}; "
                       f"hybrid w {t['hybrid_w']})", "",
                   "| controller | " + " | ".join(t["columns"]) + " |", "| --- |" + " --- |" * len(t["columns"])]
         for name, row in t["rows"].items():
             lines.append(f"| {name} | " + " | ".join(_cell(row.get(col)) for col in t["columns"]) + " |")
-    if "window" in result:
-        w = result["window"]
-        lines += ["", "## K fit and window (hybrid LSTM+K)", "",
+        lines += [""] + [" ".join(table_comparisons(t))]
+    if "window" in rec:
+        w = rec["window"]
+        lines += ["", f"### K fit and window (hybrid LSTM+K) on {model}", "",
                   "| fit, pairs | alpha* A | alpha* B | beta* A | beta* B |", "| --- | --- | --- | --- | --- |"]
         for key, row in w["rows"].items():
             lines.append(f"| {key} | " + " | ".join(_cell(row.get(k)) for k in ("alpha* A", "alpha* B", "beta* A", "beta* B")) + " |")
         steps = [k for k in next(iter(w["table4"].values())) if k != "hybrid"]
-        lines += ["", "Table 4 side by side (alpha1, B; kinematics only from the switch step):", "",
+        lines += ["", f"Table 4 side by side on {model} (alpha1, B; kinematics only from the switch step):", "",
                   "| fit, pairs | hybrid | " + " | ".join(steps) + " |", "| --- | --- |" + " --- |" * len(steps)]
         lines.append("| paper | " + f"{w['paper_table4_hybrid_alpha1']} | "
                      + " | ".join(f"{w['paper_table4'][s][0]} +- {w['paper_table4'][s][1]}" if s in w["paper_table4"] else "-"
@@ -504,10 +660,10 @@ def format_controllers_report(result: dict) -> str:
                   "| fit, pairs | hybrid | " + " | ".join(steps) + " |", "| --- | --- |" + " --- |" * len(steps)]
         for key, j in w["action_jitter_after_switch"].items():
             lines.append(f"| {key} | {j['hybrid']} | " + " | ".join(str(j[s]) for s in steps) + " |")
-    if "rate" in result:
-        r = result["rate"]
+    if "rate" in rec:
+        r = rec["rate"]
         rates = list(r["rates"])
-        lines += ["", "## Jacobian vs K at three control rates", "",
+        lines += ["", f"### Jacobian vs K at three control rates on {model}", "",
                   "| controller | " + " | ".join(f"{g} {t} {rt}" for rt in rates for g in ("alpha*", "beta*") for t in "AB")
                   + " |", "| --- |" + " --- |" * (4 * len(rates))]
         for name, by_rate in r["rows"].items():
@@ -516,14 +672,34 @@ def format_controllers_report(result: dict) -> str:
         lines += ["", "| controller | " + " | ".join(f"jitter {rt}" for rt in rates) + " |", "| --- |" + " --- |" * len(rates)]
         for name, by_rate in r["rows"].items():
             lines.append(f"| {name} | " + " | ".join(str(by_rate[rt]["action_jitter"]) for rt in rates) + " |")
+    return lines + [""]
+
+
+def format_controllers_report(result: dict) -> str:
+    """Markdown of :func:`run_controllers_study`'s result: one part per plant model, then the models side by
+    side and the cost per step."""
+    lines = ["# Every controller on every robot", ""]
+    cfg = result["config"]
+    models = result["plant_models"]
+    lines.append(f"Plant models: {', '.join(models)}; on each, networks trained on {cfg['n_samples']} samples of "
+                 f"alpha0 at {cfg['period_s']} s, {cfg['trials']} trial(s) per robot and trajectory, "
+                 f"{cfg['n_targets']} targets. K fit of every table but the window study: "
+                 f"{result['k_fit_of_every_other_table']}.")
+    lines.append("")
+    for model in models:
+        lines += _format_model(model, result["plants"][model])
+    side = model_comparisons(result)
+    if side:
+        lines += [f"## {' vs '.join(models[:2])}", "", " ".join(side), ""]
     if "cost" in result:
         cst = result["cost"]
-        lines += ["", f"## Cost per step ({cst['device']}; {cst['definition']}; batch {cst['batch']})", "",
+        lines += [f"## Cost per step ({cst['device']}; {cst['definition']}; batch {cst['batch']})", "",
                   "| controller | 1 robot us/step | x K | batched us/robot-step | x K | host call us | compile s |",
                   "| --- | --- | --- | --- | --- | --- | --- |"]
         for name, v in cst["rows"].items():
             lines.append(f"| {name} | {v['one_robot_us_per_step']} | {v.get('one_robot_vs_K', '-')} | "
                          f"{v['batched_us_per_robot_step']} | {v.get('batched_vs_K', '-')} | {v['host_call_us']} | "
                          f"{v['compile_s']} |")
-    lines += ["", f"Wall time {result.get('wall_time_s')} s."]
+        lines.append("")
+    lines += [f"Wall time {result.get('wall_time_s')} s."]
     return "\n".join(lines) + "\n"

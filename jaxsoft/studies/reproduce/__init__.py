@@ -16,6 +16,12 @@ loaded instead of recomputed, so a second or an interrupted run picks up where i
                  period), and with 300 / 500 targets at 0.3 s (from stage 5).
 7. ``table4``    alpha1, trajectory B, hybrid then w = 1 from step 100 / 200 / 300 / 350 (from stage 5).
 8. ``sim_study`` hybrid vs CC on the 25 (E, nu) arms (``jaxsoft.studies._sim_study.run_sim_study``, if installed).
+9. ``controllers`` every controller on every robot (``jaxsoft controllers``: the table and the K-fit / window
+                 study) on each plant model, with that model's dataset and LSTM (full run only).
+10. ``adapt``    the adaptive hybrid on beta-like variants, main plant model (full run only).
+
+Every stage but ``sim_study`` and ``adapt`` runs once per plant model (``ReproduceConfig.plant_models``):
+the main one in ``OUT/``, each other one in ``OUT/<model>/``.
 
 The LSTM rows of Table 2 are the hybrid with ``w = 0`` (its action then equals the LSTM's exactly), so one
 compiled closed loop serves both controllers. The hybrid uses ``w = 0.1`` on every robot but beta3, where
@@ -51,6 +57,7 @@ from ._closed_loops import _stage_table2, _stage_table3, _stage_table4
 from ._report import _report, _results_json
 from ._run import _json_default, _Run
 from ._config import BEYOND_STAGES as BEYOND_STAGES
+from ._config import MAIN_MODEL_ONLY_STAGES as MAIN_MODEL_ONLY_STAGES
 from ._stages import (
     _stage_adapt,
     _stage_collect,
@@ -121,8 +128,9 @@ def reproduce(
     for k, model in enumerate(config.plant_models):
         main_model = k == 0
         run = _Run(out if main_model else out / model, config, log, model)
-        # the simulation study's arm has no plant model: it runs once, with the main model's stages
-        names = [n for n in STAGES if main_model or n not in ("sim_study",) + BEYOND_STAGES]
+        # the simulation study's arm has no plant model and the adaptive study runs on the main model: both
+        # run once, with the main model's stages
+        names = [n for n in STAGES if main_model or n not in MAIN_MODEL_ONLY_STAGES]
         by_model[model] = _run_stages(run, names, stages, force, log, timing, "" if main_model else f"{model}/")
     timing["total_s"] = time.perf_counter() - t_start
     flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
@@ -134,7 +142,7 @@ def reproduce(
         load = None
     timing["load_average_1min_at_end"] = None if load is None else round(load, 1)
     main = config.plant_models[0]
-    res_json = _results_json(by_model[main], flat_timing, config)
+    res_json = _results_json(by_model[main], flat_timing, config, by_model=by_model)
     res_json["plant_models"] = list(config.plant_models)
     res_json["plants"] = {m: {k: v for k, v in _results_json(r, {}, config).items()
                               if k in ("table1", "table2", "table3", "table4", "fig5b")}

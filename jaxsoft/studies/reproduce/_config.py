@@ -8,9 +8,12 @@ import hashlib
 import json
 
 STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "controllers", "adapt")
-#: Stages beyond the paper: run on the main plant model only, and not in ``--quick`` (their own commands,
-#: ``jaxsoft controllers --quick`` and ``jaxsoft adapt --quick``, have quick modes).
+#: Stages beyond the paper: not in ``--quick`` (their own commands, ``jaxsoft controllers --quick`` and
+#: ``jaxsoft adapt --quick``, have quick modes).
 BEYOND_STAGES = ("controllers", "adapt")
+#: Stages run on the main plant model only: the simulation study (its arm has no plant model) and the
+#: adaptive study. ``controllers`` runs on every model, each with that model's dataset and LSTM.
+MAIN_MODEL_ONLY_STAGES = ("sim_study", "adapt")
 
 ALPHAS = ("alpha1", "alpha2", "alpha3")
 BETAS = ("beta1", "beta2", "beta3")

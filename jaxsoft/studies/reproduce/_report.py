@@ -17,7 +17,9 @@ from ._discussion import sim_discussion, table1_ranking, table2_discussion, tabl
 from ._run import _ms
 
 
-def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
+def _results_json(stages: dict, timing: dict, config: ReproduceConfig, *, by_model: dict | None = None) -> dict:
+    """``results.json`` of the main model's ``stages``; ``by_model`` (every model's stages) joins the models'
+    ``controllers`` stages in ``beyond.controllers``."""
     def table(name):
         return stages.get(name, {}).get("table", {})
 
@@ -34,15 +36,40 @@ def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
         "timing_s": timing,
         "config": dataclasses.asdict(config),
         "units": "percent of the working space (fig5b: mm)",
-        "beyond": _beyond_json(stages),
+        "beyond": _beyond_json(stages, by_model),
     }
 
 
-def _beyond_json(stages: dict) -> dict:
+def _controllers_of(stages: dict, by_model: dict | None) -> dict | None:
+    """The ``controllers`` stage of every plant model joined into one study result (plant models in run
+    order, the main one first), or the main model's stage record when it did not run (``available`` False).
+    A model whose stage did not run is left out and named under ``not_run``."""
+    from .._controllers_study import combine_controllers_results
+
+    main = stages.get("controllers")
+    if not main or not main.get("available") or not by_model:
+        return main
+    runs, missing = [], {}
+    for model, st in by_model.items():
+        ctrl = st.get("controllers")
+        if ctrl and ctrl.get("available") and "plants" in ctrl:
+            runs.append({k: v for k, v in ctrl.items() if k != "available"})
+        else:
+            missing[model] = (ctrl or {}).get("reason") or ("cached in a layout without per-model results: rerun "
+                                                             "the stage with --force" if ctrl else "its stage did not run")
+    if not runs:
+        return {"available": False, "reason": "; ".join(f"{m}: {r}" for m, r in missing.items())}
+    out = {"available": True, **combine_controllers_results(runs)}
+    if missing:
+        out["not_run"] = missing
+    return out
+
+
+def _beyond_json(stages: dict, by_model: dict | None = None) -> dict:
     from ..adapt import beyond_summary
 
     out = {}
-    ctrl = stages.get("controllers")
+    ctrl = _controllers_of(stages, by_model)
     if ctrl:
         out["controllers"] = ({k: v for k, v in ctrl.items() if k != "available"} if ctrl.get("available")
                               else {"available": False, "reason": ctrl.get("reason")})
@@ -88,7 +115,7 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path, *, b
     L += _section_table3(stages, config, model)
     L += _section_table4(stages)
     L += _section_sim(stages)
-    L += _section_beyond(stages)
+    L += _section_beyond(stages, by_model)
     L += _section_timing(timing)
     return "\n".join(L)
 
@@ -361,18 +388,21 @@ def _section_sim(stages: dict) -> list[str]:
     return L + [""]
 
 
-def _section_beyond(stages: dict) -> list[str]:
-    """What this project does beyond the paper: every controller on every robot, the K fit, the online w."""
+def _section_beyond(stages: dict, by_model: dict | None = None) -> list[str]:
+    """What this project does beyond the paper: every controller on every robot (one table per plant model
+    of ``by_model``), the K fit, the online w."""
     from .._controllers_study import format_controllers_report
     from ..adapt import beyond_markdown
 
     L = []
-    ctrl, ad = stages.get("controllers"), stages.get("adapt")
+    ctrl, ad = _controllers_of(stages, by_model), stages.get("adapt")
     if ctrl or ad:
         L += ["# Beyond the paper", ""]
     if ctrl:
         if ctrl.get("available"):
             L += [format_controllers_report(ctrl), ""]
+            for model, reason in ctrl.get("not_run", {}).items():
+                L += [f"Plant model {model}: no controllers table ({reason}).", ""]
         else:
             L += ["## Every controller on every robot", "", f"Not run: {ctrl.get('reason')}.", ""]
     if ad:

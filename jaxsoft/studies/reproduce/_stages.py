@@ -132,8 +132,10 @@ def _not_in_quick(command: str) -> dict:
 
 
 def _stage_controllers(run: _Run) -> dict:
-    """Every controller on every robot (``jaxsoft controllers``), on this run's data and LSTM: the table,
-    the K-fit window / units study with Table 4 side by side."""
+    """Every controller on every robot (``jaxsoft controllers``) on this run's plant model, with its data
+    and LSTM (the GRU and the CC are trained / identified here on the same data): the table, the K-fit
+    window / units study with Table 4 side by side. The report and ``results.json`` join the models'
+    stages (``combine_controllers_results``)."""
     if run.config.quick:
         return _not_in_quick("jaxsoft controllers --quick")
     from .._controllers_study import ControllersStudyConfig, run_controllers_study
@@ -142,8 +144,9 @@ def _stage_controllers(run: _Run) -> dict:
     ds = _dataset(run)
     study = ControllersStudyConfig(seed=c.seed, n_samples=c.n_samples, period_s=c.period_s, lstm=c.lstm,
                                    gru=f"gru-{c.lstm}", max_epochs=c.max_epochs, patience=c.patience, trials=1,
-                                   n_targets=c.n_targets, sections=("table", "window"))
-    return {"available": True, **run_controllers_study(study, dataset=(ds.positions, ds.actions), lstm=_lstm(run))}
+                                   n_targets=c.n_targets, sections=("table", "window"), plant_models=(run.model,))
+    return {"available": True, **run_controllers_study(study, datasets={run.model: (ds.positions, ds.actions)},
+                                                       lstms={run.model: _lstm(run)})}
 
 
 def _stage_adapt(run: _Run) -> dict:

@@ -352,3 +352,56 @@ def test_memory_strength_sweep_is_one_population_per_level(tmp_path):
         dataclasses.replace(base, memory_scales=(-1.0,))
     with pytest.raises(ConfigError, match="memory plant"):
         dataclasses.replace(base, plant="four_chamber_quasi_static", memory_scales=(1.0,))
+
+
+# --- --controller cc ---------------------------------------------------------------------------------
+
+# the quasi-static plant: cheaper to compile, and the CC must then be identified and tuned in it, not in
+# the default (memory) model, for alpha0's figure to match
+_CC_ARGS = ["--plant", "four_chamber_quasi_static", "--robots", "alpha0,beta3", "--trajectories", "A", "--targets", "12", "--trials", "1",
+            "--controller", "cc", "--cc-samples", "300", "--cc-steps", "40", "--seed", "2", "--no-progress",
+            "--no-plot"]
+
+
+def test_cc_sweep_runs_and_alpha0_matches_the_controllers_study_path(tmp_path, monkeypatch):
+    """A tiny ``--controller cc`` sweep gives finite errors, and alpha0's figure equals the controllers
+    study's closed loop of the CC it identifies on the same alpha0 data, with the sweep's noise key."""
+    from jaxsoft.plants._pneumatic import FourChamberRobot
+    from jaxsoft.studies import _controllers_study as study
+    from jaxsoft.studies.sweep import run_keys
+
+    out = tmp_path / "cc"
+    assert main(["sweep", "--out", str(out), *_CC_ARGS]) == 0
+    manifest, errors = load_errors(out)
+    assert manifest["config"]["controller"] == "cc" and errors.shape == (2, 1, 1, 1, 3)
+    assert np.all(np.isfinite(errors)) and np.all(errors[..., 0] > 0)
+
+    c = study.ControllersStudyConfig.quick_config(seed=2, n_samples=300, cc_steps=40, n_targets=12, trials=1,
+                                                  switch_steps=(5,), plant_models=("quasi_static",))
+    plant = FourChamberRobot(period_s=0.3, model="quasi_static")
+    (ctrl, params), _ = study.identify_cc(plant, *study.alpha0_dataset(plant, c.seed, c.n_samples),
+                                          steps=c.cc_steps, seed=c.seed, log=None)
+    key = run_keys(jax.random.PRNGKey(2), 0, 1, 1)[0, 0]  # variant 0 (alpha0), trajectory 0, trial 0
+    monkeypatch.setattr(study, "_keys", lambda seed, specs: key[None])
+    e, _ = study._closed_loops(c, "quasi_static", ctrl, params, [dict(robot="alpha0", traj="A", trial=0)], 0.3, "cc")
+    np.testing.assert_allclose(errors[0, 0, 0, 0, 0], e.mean(), rtol=1e-4)
+    np.testing.assert_allclose(errors[0, 0, 0, 0, 2], e.max(), rtol=1e-4)
+
+
+def test_cc_sweep_config_errors_name_the_flag():
+    with pytest.raises(ConfigError, match="plant' must be one of .*for controller 'cc'"):
+        SweepConfig(plant="arm", controller="cc", weights=(1.0,), arm_e_pa=(1e4,), arm_nu=(0.5,))
+    import argparse
+
+    from jaxsoft.cli.sweep import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    with pytest.raises(ConfigError, match="do not apply to --controller cc"):
+        config_from_args(parser.parse_args(["--out", "unused", *_CC_ARGS, "--random-init", "1-3-8"]))
+    with pytest.raises(ConfigError, match="apply to --controller cc only"):
+        config_from_args(parser.parse_args(["--out", "unused", "--robots", "alpha0", "--random-init", "1-3-8",
+                                            "--cc-samples", "500"]))
+    cc = SweepConfig(robots=("alpha0",), controller="cc", weights=(1.0,))
+    assert "lstm" not in cc.hashed_dict() and cc.hashed_dict()["cc_samples"] == 2000
+    assert "cc_samples" not in SweepConfig(robots=("alpha0",)).hashed_dict()

@@ -30,8 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--controller", choices=CONTROLLERS, default="hybrid",
                         help="hybrid (LSTM + K, swept over --weights), hybrid-jacobian / hybrid-arx (the Jacobian "
-                             "or ARX model in place of K), lstm (w = 0; a GRU checkpoint gives the GRU), or an "
-                             "online controller alone (w = 1): kinematics, jacobian, arx")
+                             "or ARX model in place of K), lstm (w = 0; a GRU checkpoint gives the GRU), an "
+                             "online controller alone (w = 1): kinematics, jacobian, arx; or cc, the four-chamber "
+                             "CC baseline identified on alpha0's run collected in the sweep's plant with --seed "
+                             "(--cc-samples, --cc-steps; no network)")
     parser.add_argument("--weights", default=None,
                         help="values of w: START:STOP:COUNT (0:1:21), a list (0,0.1,0.5) or one value "
                              "(default 0.1 for the hybrid)")
@@ -61,6 +63,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--random-init", default=None, metavar="L-W-H",
                      help="untrained LSTM of this shape (throughput and tests only)")
     parser.add_argument("--init-seed", type=int, default=0, help="seed of --random-init")
+    parser.add_argument("--cc-samples", type=int, default=2000,
+                        help="--controller cc: samples of alpha0's identification run (default 2000)")
+    parser.add_argument("--cc-steps", type=int, default=1500,
+                        help="--controller cc: Adam steps of the CC identification (default 1500)")
     parser.add_argument("--chunk-variants", type=int, default=256, help="variants per chunk on disk")
     parser.add_argument("--batch-variants", type=int, default=None,
                         help="variants per compiled call (memory knob; default about 2048 runs per call)")
@@ -110,9 +116,16 @@ def config_from_args(args: argparse.Namespace):
     else:
         trajectories = tuple(t.strip() for t in args.trajectories.split(",") if t.strip())
     checkpoint = args.checkpoint
-    if checkpoint is None and args.random_init is None and not arm and os.path.isfile(DEFAULT_CHECKPOINT):
+    cc = args.controller == "cc"
+    if cc and (checkpoint is not None or args.random_init is not None):
+        raise ConfigError("--checkpoint and --random-init do not apply to --controller cc (the CC uses no network)")
+    if not cc and (args.cc_samples != 2000 or args.cc_steps != 1500):
+        raise ConfigError("--cc-samples and --cc-steps apply to --controller cc only")
+    if checkpoint is None and args.random_init is None and not (arm or cc) and os.path.isfile(DEFAULT_CHECKPOINT):
         checkpoint = DEFAULT_CHECKPOINT  # the LSTM that `jaxsoft reproduce` trained
-    if checkpoint is not None:
+    if cc:
+        lstm = SweepConfig.__dataclass_fields__["lstm"].default_factory()  # unused, and left out of the hash
+    elif checkpoint is not None:
         try:
             lstm = {"checkpoint": os.path.abspath(checkpoint), "sha256": file_sha256(checkpoint)}
         except OSError as exc:
@@ -144,6 +157,8 @@ def config_from_args(args: argparse.Namespace):
         chunk_variants=args.chunk_variants,
         memory_scales=() if args.memory_scales is None else parse_values(args.memory_scales, "--memory-scales",
                                                                            low=0.0),
+        cc_samples=args.cc_samples,
+        cc_steps=args.cc_steps,
     )
 
 

@@ -16,9 +16,11 @@ from ...plants._registry import plant_entry, plant_names
 
 MANIFEST_FORMAT = "jaxsoft-sweep"
 _MANIFEST_VERSION = 1
-CONTROLLERS = ("hybrid", "lstm", "kinematics", "hybrid-jacobian", "hybrid-arx", "jacobian", "arx")
+CONTROLLERS = ("hybrid", "lstm", "kinematics", "hybrid-jacobian", "hybrid-arx", "jacobian", "arx", "cc")
 #: Controllers without the offline network (w = 1 only).
-ONLINE_ONLY = ("kinematics", "jacobian", "arx")
+ONLINE_ONLY = ("kinematics", "jacobian", "arx", "cc")
+#: Plants the CC baseline is built for (the four-chamber robot, either model).
+CC_PLANTS = ("four_chamber", "four_chamber_quasi_static")
 SOLVERS = ("iterative", "ridge")
 STATS = ("error_mean_pct", "error_std_pct", "error_max_pct")
 DEFAULT_RUNS_PER_CALL = 2048
@@ -94,7 +96,11 @@ class SweepConfig:
         period_s: control period (s); default 0.3 s for the four-chamber robot, 1 s for the arm.
         controller: ``"hybrid"`` (LSTM + K, swept over ``weights``), ``"hybrid-jacobian"`` / ``"hybrid-arx"``
             (the Broyden Jacobian or the RLS ARX model in place of K), ``"lstm"`` (w = 0; a GRU checkpoint
-            gives the GRU), or an online controller alone (w = 1): ``"kinematics"``, ``"jacobian"``, ``"arx"``.
+            gives the GRU), or an online controller alone (w = 1): ``"kinematics"``, ``"jacobian"``, ``"arx"``;
+            or ``"cc"``, the four-chamber CC baseline (w = 1 in the table: no network), identified on alpha0's
+            random-actuation run collected in the sweep's plant at its period with ``PRNGKey(seed)``
+            (``cc_samples`` samples, ``cc_steps`` Adam steps; ``jaxsoft.studies._controllers_study.identify_cc``,
+            as ``jaxsoft controllers`` does). The LSTM weights are not used.
         weights: values of ``w``.
         solver: the kinematics solver, ``"iterative"`` (paper-faithful Adam steps) or ``"ridge"``.
         robots: named robots (``alpha0`` ... ``beta3``), four-chamber only.
@@ -114,6 +120,8 @@ class SweepConfig:
         memory_scales: memory strengths ``m`` (``jaxsoft.scale_memory``: 0 = no creep or hysteresis, 1 = the
             robots themselves, 2 = twice) applied to every robot of the four-chamber population, each a
             population of its own (``m=0.5``, ...); empty: the robots as they are.
+        cc_samples, cc_steps: the CC's identification run (samples of alpha0) and its Adam steps
+            (``controller="cc"`` only).
     """
 
     plant: str = "four_chamber"
@@ -135,6 +143,8 @@ class SweepConfig:
     lstm: dict = dataclasses.field(default_factory=lambda: {"random_init": "4-10-128", "seed": 0})
     chunk_variants: int = 256
     memory_scales: tuple[float, ...] = ()
+    cc_samples: int = 2000
+    cc_steps: int = 1500
 
     def __post_init__(self):
         def err(field, allowed, value):
@@ -159,7 +169,7 @@ class SweepConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 err(name, "an integer >= 0", v)
-        for name in ("n_targets", "trials", "chunk_variants"):
+        for name in ("n_targets", "trials", "chunk_variants", "cc_samples", "cc_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 err(name, "an integer >= 1", v)
@@ -173,6 +183,11 @@ class SweepConfig:
         if scales.size and (scales.ndim != 1 or not np.all(np.isfinite(scales)) or np.any(scales < 0)
                             or len(set(scales.tolist())) != scales.size):
             err("memory_scales", "distinct finite values >= 0", self.memory_scales)
+        if self.controller == "cc":
+            if self.plant not in CC_PLANTS:
+                err("plant", f"one of {CC_PLANTS} for controller 'cc' (the four-chamber CC baseline)", self.plant)
+            if self.cc_samples < 200:
+                err("cc_samples", "an integer >= 200 (the CC's identification run)", self.cc_samples)
         plant_entry(self.plant).check_config(self)
         if not isinstance(self.lstm, dict) or not ({"checkpoint", "sha256"} <= set(self.lstm)
                                                    or {"random_init", "seed"} <= set(self.lstm)):
@@ -203,8 +218,12 @@ class SweepConfig:
         d = self.to_dict()
         if not d["memory_scales"]:
             del d["memory_scales"]  # so a sweep folder written before this field existed still resumes
-        if "checkpoint" in d["lstm"]:
-            d["lstm"] = {"sha256": d["lstm"]["sha256"]}
+        if d["controller"] == "cc":
+            del d["lstm"]  # the CC uses no network
+        else:
+            del d["cc_samples"], d["cc_steps"]  # as memory_scales: only the CC's sweeps depend on them
+            if "checkpoint" in d["lstm"]:
+                d["lstm"] = {"sha256": d["lstm"]["sha256"]}
         return d
 
     @property

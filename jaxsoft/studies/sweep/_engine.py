@@ -42,6 +42,10 @@ def build_controller(config: SweepConfig):
 
     entry = plant_entry(config.plant)
     obs = entry.obs_dim
+    make = _make_params_fn(config.controller)
+    if config.controller == "cc":
+        ctrl, params = alpha0_cc(config)
+        return ctrl, params, make
     if "checkpoint" in config.lstm:
         from ...learn._checkpoint import load_checkpoint
 
@@ -54,13 +58,25 @@ def build_controller(config: SweepConfig):
         lstm_params = init_lstm_params(lstm_cfg, jax.random.PRNGKey(int(config.lstm["seed"])))
     lstm = LSTMController(lstm_cfg)
     online, online_params = _online(config, obs, entry.position_scale)
-    make = _make_params_fn(config.controller)
     if config.controller == "lstm":
         return lstm, lstm_params, make
     if config.controller in ONLINE_ONLY:
         return online, online_params, make
     hybrid, hp = make_hybrid(lstm_cfg, lstm_params, kinematics=online, kinematics_params=online_params)
     return hybrid, (hp.offline, hp.online), make
+
+
+def alpha0_cc(config: SweepConfig):
+    """``(controller, params)`` of the CC baseline for ``config`` (``controller="cc"``): identified on alpha0's
+    random-actuation run of ``config.cc_samples`` samples, collected in the sweep's plant at its period with
+    ``PRNGKey(config.seed)``, with ``config.cc_steps`` Adam steps, its integral gain chosen on alpha0 in the
+    same plant; the controllers study's own path (``alpha0_dataset`` + ``identify_cc``)."""
+    from .._controllers_study import alpha0_dataset, identify_cc
+
+    plant = _plant(config)
+    positions, actions = alpha0_dataset(plant, config.seed, config.cc_samples)
+    (ctrl, params), _ = identify_cc(plant, positions, actions, steps=config.cc_steps, seed=config.seed, log=None)
+    return ctrl, params
 
 
 def _online(config: SweepConfig, obs: int, position_scale: float):

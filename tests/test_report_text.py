@@ -5,6 +5,7 @@ import pytest
 from jaxsoft.studies.reproduce._discussion import (
     compare,
     sim_discussion,
+    table1_gru_comparison,
     table1_ranking,
     table2_discussion,
     table3_discussion,
@@ -103,6 +104,41 @@ def test_table1_ranking_text():
     other = table1_ranking({k: _ms(v) for k, v in reversed_order.items()}, budget)
     assert "(the same order" in same and "5 of 5 configurations stopped early." in same
     assert "(a different order" in other and "used the whole epoch budget" in other
+
+
+def test_table1_gru_rows_in_the_report_and_their_comparison_follow_the_figures():
+    from jaxsoft.cli.reproduce import add_arguments
+    from jaxsoft.studies.reproduce import ReproduceConfig
+    from jaxsoft.studies.reproduce._report import _section_table1
+
+    cfg = ReproduceConfig.full().with_table1_cells(("lstm", "gru"))
+    assert cfg.table1_configs == ReproduceConfig.full().table1_configs + tuple(
+        f"gru-{k}" for k in ReproduceConfig.full().table1_configs)
+    assert cfg.with_table1_cells(("lstm",)).table1_configs == ReproduceConfig.full().table1_configs
+    assert ReproduceConfig.full().hash() == ReproduceConfig.full().with_table1_cells(("lstm",)).hash()
+    lstm = {"4-10-128-0.1": 1.0, "2-10-128-0.1": 2.0}
+    better = {**{k: _ms(v) for k, v in lstm.items()}, **{f"gru-{k}": _ms(v - 0.5) for k, v in lstm.items()}}
+    worse = {**{k: _ms(v) for k, v in lstm.items()}, "gru-4-10-128-0.1": _ms(1.5), "gru-2-10-128-0.1": _ms(1.9)}
+    assert "lower test error in 2 of 2 configurations" in table1_gru_comparison(better)
+    assert "from -0.50 to -0.50 points" in table1_gru_comparison(better)
+    assert "lower test error in 1 of 2 configurations (2-10-128-0.1)" in table1_gru_comparison(worse)
+    assert table1_gru_comparison({k: _ms(v) for k, v in lstm.items()}) == ""
+    details = {k: {"best_epoch": 1, "epochs_run": 1, "stopped_early": False} for k in better}
+    md = "\n".join(_section_table1({"table1": {"table": better, "details": details, "n_samples": 100}}, cfg))
+    assert "| gru-4-10-128-0.1 | 0.50 +- 1.00 | - |" in md and "lower test error in 2 of 2" in md
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).table1_cells == "lstm"
+
+
+def test_reproduce_bad_table1_cells_is_one_line_and_exit_2(tmp_path, capsys):
+    from jaxsoft.cli import main
+
+    assert main(["reproduce", "--no-xla-cache", "--table1-cells", "lstm,rnn", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--table1-cells must list lstm and/or gru, got 'lstm,rnn'" in err
 
 
 def test_side_by_side_lines_follow_the_figures():

@@ -18,6 +18,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "table3,table4,sim_study)")
     parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     parser.add_argument("--max-epochs", type=int, default=None, help="LSTM epoch budget (default 8; quick 3)")
+    parser.add_argument("--table1-cells", default="lstm", metavar="CELLS",
+                        help="Table 1's recurrent cells: lstm (the paper's five rows, the default: the full run's "
+                             "time budget) or lstm,gru (the same five with a GRU as well, ten rows; about twice "
+                             "the table1 stage's time)")
     parser.add_argument("--no-xla-cache", action="store_true",
                         help="do not use the persistent XLA compilation cache (~/.cache/jaxsoft/xla)")
 
@@ -43,6 +47,11 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--max-epochs must be >= 1, got {args.max_epochs}")
         overrides["max_epochs"] = args.max_epochs
     config = ReproduceConfig.quick_config(**overrides) if args.quick else ReproduceConfig.full(**overrides)
+    cells = [c.strip() for c in args.table1_cells.split(",") if c.strip()]
+    if not cells or any(c not in ("lstm", "gru") for c in cells) or len(set(cells)) != len(cells):
+        raise CLIError(f"--table1-cells must list lstm and/or gru, got {args.table1_cells!r}")
+    if cells != ["lstm"]:
+        config = config.with_table1_cells(tuple(cells))
     stages = STAGES
     if args.stages:
         stages = tuple(s.strip() for s in args.stages.split(",") if s.strip())

@@ -117,6 +117,19 @@ class ReproduceConfig:
         base.update(overrides)
         return cls(**base)
 
+    def with_table1_cells(self, cells: tuple) -> ReproduceConfig:
+        """This configuration with Table 1 on each recurrent cell of ``cells`` (``"lstm"``, ``"gru"``): the
+        LSTM labels of ``table1_configs`` once per cell (``gru-`` prefixed for the GRU), in ``cells``' order."""
+        from ..._errors import ConfigError
+
+        bad = [c for c in cells if c not in ("lstm", "gru")]
+        if bad or not cells:
+            raise ConfigError(f"Table 1 cells must be 'lstm' and/or 'gru', got {cells!r}")
+        base = [label.removeprefix("gru-") for label in self.table1_configs]
+        base = list(dict.fromkeys(base))
+        labels = tuple(label if c == "lstm" else f"gru-{label}" for c in cells for label in base)
+        return dataclasses.replace(self, table1_configs=labels)
+
     def hash(self) -> str:
         return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
 

@@ -48,6 +48,19 @@ def table1_ranking(table: dict, details: dict) -> str:
     return text + ". (Ours: +- is the std over test windows.)"
 
 
+def table1_gru_comparison(table: dict) -> str:
+    """The GRU rows of Table 1 against their LSTM rows (same layers-window-hidden-dropout), from the figures;
+    empty without GRU rows."""
+    pairs = [(k, k.removeprefix("gru-")) for k in table if k.startswith("gru-") and k.removeprefix("gru-") in table]
+    if not pairs:
+        return ""
+    below = [lstm for gru, lstm in pairs if table[gru]["mean"] < table[lstm]["mean"]]
+    diffs = [table[gru]["mean"] - table[lstm]["mean"] for gru, lstm in pairs]
+    return (f"GRU in place of the LSTM: lower test error in {len(below)} of {len(pairs)} configurations"
+            + (f" ({', '.join(below)})" if below else "")
+            + f"; GRU minus LSTM from {min(diffs):+.2f} to {max(diffs):+.2f} points.")
+
+
 def table2_discussion(details: dict, diagnostics: dict | None = None, *, noise: str = "") -> str:
     """Table 2 against the paper: what the hybrid does on alpha* and beta*, the mismatch ratio, and (from
     the bias diagnostics) how much of the LSTM's error is a steady offset and how much the blend removes."""

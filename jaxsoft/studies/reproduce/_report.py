@@ -13,7 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from ._config import BETA3_W, PAPER, ReproduceConfig
-from ._discussion import sim_discussion, table1_ranking, table2_discussion, table3_discussion, table4_discussion
+from ._discussion import (
+    sim_discussion,
+    table1_gru_comparison,
+    table1_ranking,
+    table2_discussion,
+    table3_discussion,
+    table4_discussion,
+)
 from ._run import _ms
 
 
@@ -264,15 +271,21 @@ def _section_table1(stages: dict, c: ReproduceConfig) -> list[str]:
     t1 = stages.get("table1", {})
     if not t1:
         return []
-    L = ["## Table 1: LSTM test error", "",
+    gru = [k for k in t1["table"] if k.startswith("gru-")]
+    L = ["## Table 1: LSTM test error" + (" (and the GRU in place of the LSTM)" if gru else ""), "",
          f"Trained on the first {t1.get('n_samples')} samples, at most {c.table1_max_epochs} epoch(s) each "
-         "(the epoch budget is what the full run's time limit allows for five models on a 2-core CPU).", "",
+         f"(the epoch budget is what the full run's time limit allows for {len(t1['table'])} models on a 2-core CPU)."
+         + (" The paper has no GRU rows; the ranking below compares the configurations the paper has."
+            if gru else ""), "",
          "| layers-window-hidden-dropout | ours (%) | paper (%) | best epoch / epochs |", "| --- | --- | --- | --- |"]
     for label, v in t1["table"].items():
         d = t1["details"][label]
         L.append(f"| {label} | {v['mean']:.2f} +- {v['std']:.2f} | {PAPER['table1'].get(label, '-')} | "
                  f"{d['best_epoch']} / {d['epochs_run']} |")
-    return L + ["", table1_ranking(t1["table"], t1["details"]), ""]
+    L += ["", table1_ranking(t1["table"], t1["details"])]
+    if gru:
+        L += ["", table1_gru_comparison(t1["table"])]
+    return L + [""]
 
 
 def _rows(details: dict, paper: dict) -> list[str]:

@@ -172,7 +172,33 @@ def test_beyond_section_and_json_from_recorded_study_outputs():
     js = _beyond_json(stages)
     assert js["adaptive"]["adaptive"]["mean"] == ad["adaptive"]["mean"]
     assert js["adaptive"]["oracle"]["mean"] == ad["oracle"]["mean"]
-    assert js["controllers"]["table"] == ct["table"]
+    assert js["controllers"]["plants"] == ct["plants"] and js["controllers"]["plant_models"] == ct["plant_models"]
     skipped = {"controllers": {"available": False, "reason": "not run in --quick"}}
     assert "Not run: not run in --quick." in "\n".join(_section_beyond(skipped))
     assert _beyond_json(skipped) == {"controllers": {"available": False, "reason": "not run in --quick"}}
+
+
+def test_beyond_controllers_joins_every_plant_models_stage():
+    """``jaxsoft reproduce`` runs the controllers stage once per plant model (each one model's study);
+    results.json's ``beyond.controllers`` and the report join them: one table per model, main model first;
+    a model whose stage did not run is named."""
+    import json
+    from pathlib import Path
+
+    from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
+
+    ct = json.loads((Path(__file__).resolve().parent.parent / "docs" / "controllers_measured.json").read_text())
+    models = ct["plant_models"]
+    assert len(models) == 2
+    by_model = {m: {"controllers": {"available": True, **ct, "plant_models": [m], "plants": {m: ct["plants"][m]}}}
+                for m in models}
+    js = _beyond_json(by_model[models[0]], by_model)["controllers"]
+    assert js["plant_models"] == models and js["plants"] == ct["plants"] and "not_run" not in js
+    md = "\n".join(_section_beyond(by_model[models[0]], by_model))
+    assert md.count("### The table on ") == 2 and md.index(f"## Plant model: {models[0]}") < md.index(
+        f"## Plant model: {models[1]}")
+    assert f"## {models[0]} vs {models[1]}" in md
+    partial = {models[0]: by_model[models[0]], models[1]: {}}
+    js = _beyond_json(partial[models[0]], partial)["controllers"]
+    assert js["plant_models"] == models[:1] and js["not_run"] == {models[1]: "its stage did not run"}
+    assert f"Plant model {models[1]}: no controllers table (its stage did not run)." in "\n".join(_section_beyond(partial[models[0]], partial))

@@ -87,7 +87,9 @@ def test_second_run_uses_the_cache(quick_run, capsys):
     capsys.readouterr()
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("cached") == 17 and "running" not in err  # 10 stages of the memory plant, 7 of the other  # no stage recomputed (no timing: a noisy machine)
+    # 10 stages of the memory plant, 8 of the other (all but sim_study and adapt); no stage recomputed (no
+    # timing: a noisy machine)
+    assert err.count("cached") == 18 and "running" not in err
     assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")} == before
 
 
@@ -106,6 +108,6 @@ def test_interrupted_run_recomputes_only_missing_stages(quick_run, capsys):
     capsys.readouterr()
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("cached") == 16 and "table4: running" in err
+    assert err.count("cached") == 17 and "table4: running" in err  # 18 stages (10 + 8), table4 recomputed
     new = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
     assert new == old  # same seeds, same numbers

@@ -613,8 +613,9 @@ def model_comparisons(result: dict) -> list[str]:
     biggest = max(common, key=lambda n: abs(diffs[n]))
     order_a = sorted(common, key=lambda n: _mean_of(ra[n], keys))
     order_b = sorted(common, key=lambda n: _mean_of(rb[n], keys))
+    which = f" ({', '.join(up)})" if 0 < len(up) <= 3 else ""
     out = [f"On beta* (mean of A and B), {len(up)} of {len(common)} controllers have a higher error on {a} than on "
-           f"{b}; the largest change is {biggest}'s, {_mean_of(rb[biggest], keys):.2f} % on {b} to "
+           f"{b}{which}; the largest change is {biggest}'s, {_mean_of(rb[biggest], keys):.2f} % on {b} to "
            f"{_mean_of(ra[biggest], keys):.2f} % on {a}."]
     if order_a[0] == order_b[0]:
         out.append(f"{order_a[0]} has the lowest beta* error on both models.")

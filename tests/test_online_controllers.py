@@ -316,8 +316,8 @@ def test_sweep_params_of_a_hybrid_with_the_jacobian_in_place_of_k():
     ("gru", "4-10-128-0.1", "'gru' a GRU"),
     ("sections", ("table", "plots"), "unknown sections ['plots']"),
     ("switch_steps", (100, 500), "switch_steps must lie in [0, n_targets = 400)"),
-    ("plant_models", ("memory", "elastic"), "'plant_models' must list distinct plant models from memory, "
-                                            "quasi_static, got ('memory', 'elastic') (unknown: 'elastic')"),
+    ("plant_models", ("memory", "elastic"), ("'plant_models' must list distinct plant models from memory, "
+                                             "quasi_static, got ('memory', 'elastic') (unknown: 'elastic')")),
     ("plant_models", ("memory", "memory"), "'plant_models' must list distinct plant models"),
     ("plant_models", (), "'plant_models' must list distinct plant models"),
     ("rows", ("K", "PID"), "'rows' must list controllers from LSTM, GRU, K"),

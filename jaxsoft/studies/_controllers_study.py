@@ -614,9 +614,9 @@ def model_comparisons(result: dict) -> list[str]:
     order_a = sorted(common, key=lambda n: _mean_of(ra[n], keys))
     order_b = sorted(common, key=lambda n: _mean_of(rb[n], keys))
     which = f" ({', '.join(up)})" if 0 < len(up) <= 3 else ""
-    out = [f"On beta* (mean of A and B), {len(up)} of {len(common)} controllers have a higher error on {a} than on "
-           f"{b}{which}; the largest change is {biggest}'s, {_mean_of(rb[biggest], keys):.2f} % on {b} to "
-           f"{_mean_of(ra[biggest], keys):.2f} % on {a}."]
+    out = [(f"On beta* (mean of A and B), {len(up)} of {len(common)} controllers have a higher error on {a} than "
+            f"on {b}{which}; the largest change is {biggest}'s, {_mean_of(rb[biggest], keys):.2f} % on {b} to "
+            f"{_mean_of(ra[biggest], keys):.2f} % on {a}.")]
     if order_a[0] == order_b[0]:
         out.append(f"{order_a[0]} has the lowest beta* error on both models.")
     else:
@@ -625,8 +625,8 @@ def model_comparisons(result: dict) -> list[str]:
 
 
 def _format_model(model: str, rec: dict) -> list[str]:
-    lines = [f"## Plant model: {model}", "", f"alpha0 data: {rec['dataset']['n_samples']} samples, "
-             f"{rec['dataset']['source']}."]
+    lines = [f"## Plant model: {model}", "",
+             f"alpha0 data: {rec['dataset']['n_samples']} samples, {rec['dataset']['source']}."]
     if rec["networks"]:
         lines += ["", "Offline networks (Table 1 definition, test split):", "",
                   "| network | label | test error % | epochs |", "| --- | --- | --- | --- |"]
@@ -637,8 +637,8 @@ def _format_model(model: str, rec: dict) -> list[str]:
         lines += ["", f"CC model (identified on alpha0): {rec['cc'].get('summary', rec['cc'])}"]
     if "table" in rec:
         t = rec["table"]
-        lines += ["", f"### The table on {model} (error % of the working space, mean +- std; plant {t['plant']}; "
-                      f"hybrid w {t['hybrid_w']})", "",
+        lines += ["", (f"### The table on {model} (error % of the working space, mean +- std; plant {t['plant']}; "
+                       f"hybrid w {t['hybrid_w']})"), "",
                   "| controller | " + " | ".join(t["columns"]) + " |", "| --- |" + " --- |" * len(t["columns"])]
         for name, row in t["rows"].items():
             lines.append(f"| {name} | " + " | ".join(_cell(row.get(col)) for col in t["columns"]) + " |")

@@ -5,6 +5,7 @@ import pytest
 from jaxsoft.studies.reproduce._discussion import (
     compare,
     sim_discussion,
+    table1_gru_comparison,
     table1_ranking,
     table2_discussion,
     table3_discussion,
@@ -105,6 +106,41 @@ def test_table1_ranking_text():
     assert "(a different order" in other and "used the whole epoch budget" in other
 
 
+def test_table1_gru_rows_in_the_report_and_their_comparison_follow_the_figures():
+    from jaxsoft.cli.reproduce import add_arguments
+    from jaxsoft.studies.reproduce import ReproduceConfig
+    from jaxsoft.studies.reproduce._report import _section_table1
+
+    cfg = ReproduceConfig.full().with_table1_cells(("lstm", "gru"))
+    assert cfg.table1_configs == ReproduceConfig.full().table1_configs + tuple(
+        f"gru-{k}" for k in ReproduceConfig.full().table1_configs)
+    assert cfg.with_table1_cells(("lstm",)).table1_configs == ReproduceConfig.full().table1_configs
+    assert ReproduceConfig.full().hash() == ReproduceConfig.full().with_table1_cells(("lstm",)).hash()
+    lstm = {"4-10-128-0.1": 1.0, "2-10-128-0.1": 2.0}
+    better = {**{k: _ms(v) for k, v in lstm.items()}, **{f"gru-{k}": _ms(v - 0.5) for k, v in lstm.items()}}
+    worse = {**{k: _ms(v) for k, v in lstm.items()}, "gru-4-10-128-0.1": _ms(1.5), "gru-2-10-128-0.1": _ms(1.9)}
+    assert "lower test error in 2 of 2 configurations" in table1_gru_comparison(better)
+    assert "from -0.50 to -0.50 points" in table1_gru_comparison(better)
+    assert "lower test error in 1 of 2 configurations (2-10-128-0.1)" in table1_gru_comparison(worse)
+    assert table1_gru_comparison({k: _ms(v) for k, v in lstm.items()}) == ""
+    details = {k: {"best_epoch": 1, "epochs_run": 1, "stopped_early": False} for k in better}
+    md = "\n".join(_section_table1({"table1": {"table": better, "details": details, "n_samples": 100}}, cfg))
+    assert "| gru-4-10-128-0.1 | 0.50 +- 1.00 | - |" in md and "lower test error in 2 of 2" in md
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).table1_cells == "lstm"
+
+
+def test_reproduce_bad_table1_cells_is_one_line_and_exit_2(tmp_path, capsys):
+    from jaxsoft.cli import main
+
+    assert main(["reproduce", "--no-xla-cache", "--table1-cells", "lstm,rnn", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--table1-cells must list lstm and/or gru, got 'lstm,rnn'" in err
+
+
 def test_side_by_side_lines_follow_the_figures():
     from jaxsoft.studies.reproduce._discussion import rate_effect, switch_trend
 
@@ -136,7 +172,33 @@ def test_beyond_section_and_json_from_recorded_study_outputs():
     js = _beyond_json(stages)
     assert js["adaptive"]["adaptive"]["mean"] == ad["adaptive"]["mean"]
     assert js["adaptive"]["oracle"]["mean"] == ad["oracle"]["mean"]
-    assert js["controllers"]["table"] == ct["table"]
+    assert js["controllers"]["plants"] == ct["plants"] and js["controllers"]["plant_models"] == ct["plant_models"]
     skipped = {"controllers": {"available": False, "reason": "not run in --quick"}}
     assert "Not run: not run in --quick." in "\n".join(_section_beyond(skipped))
     assert _beyond_json(skipped) == {"controllers": {"available": False, "reason": "not run in --quick"}}
+
+
+def test_beyond_controllers_joins_every_plant_models_stage():
+    """``jaxsoft reproduce`` runs the controllers stage once per plant model (each one model's study);
+    results.json's ``beyond.controllers`` and the report join them: one table per model, main model first;
+    a model whose stage did not run is named."""
+    import json
+    from pathlib import Path
+
+    from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
+
+    ct = json.loads((Path(__file__).resolve().parent.parent / "docs" / "controllers_measured.json").read_text())
+    models = ct["plant_models"]
+    assert len(models) == 2
+    by_model = {m: {"controllers": {"available": True, **ct, "plant_models": [m], "plants": {m: ct["plants"][m]}}}
+                for m in models}
+    js = _beyond_json(by_model[models[0]], by_model)["controllers"]
+    assert js["plant_models"] == models and js["plants"] == ct["plants"] and "not_run" not in js
+    md = "\n".join(_section_beyond(by_model[models[0]], by_model))
+    assert md.count("### The table on ") == 2 and md.index(f"## Plant model: {models[0]}") < md.index(
+        f"## Plant model: {models[1]}")
+    assert f"## {models[0]} vs {models[1]}" in md
+    partial = {models[0]: by_model[models[0]], models[1]: {}}
+    js = _beyond_json(partial[models[0]], partial)["controllers"]
+    assert js["plant_models"] == models[:1] and js["not_run"] == {models[1]: "its stage did not run"}
+    assert f"Plant model {models[1]}: no controllers table (its stage did not run)." in "\n".join(_section_beyond(partial[models[0]], partial))

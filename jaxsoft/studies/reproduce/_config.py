@@ -9,11 +9,13 @@ import json
 
 STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "elastica_study",
           "controllers", "adapt")
-#: Stages of the 1-DOF arm (no four-chamber plant model): run once, with the main model's stages.
+#: Stages of the 1-DOF arm (no four-chamber plant model).
 ARM_STAGES = ("sim_study", "elastica_study")
-#: Stages beyond the paper: run on the main plant model only, and not in ``--quick`` (their own commands,
-#: ``jaxsoft controllers --quick`` and ``jaxsoft adapt --quick``, have quick modes).
+#: Stages beyond the paper: not in ``--quick`` (their own commands, ``jaxsoft controllers --quick`` and
+#: ``jaxsoft adapt --quick``, have quick modes).
 BEYOND_STAGES = ("controllers", "adapt")
+#: Stages run on the main plant model only: the arm's studies (no plant model) and the adaptive study. ``controllers`` runs on every model, each with that model's dataset and LSTM.
+MAIN_MODEL_ONLY_STAGES = ARM_STAGES + ("adapt",)
 
 ALPHAS = ("alpha1", "alpha2", "alpha3")
 BETAS = ("beta1", "beta2", "beta3")
@@ -116,6 +118,19 @@ class ReproduceConfig:
         )
         base.update(overrides)
         return cls(**base)
+
+    def with_table1_cells(self, cells: tuple) -> ReproduceConfig:
+        """This configuration with Table 1 on each recurrent cell of ``cells`` (``"lstm"``, ``"gru"``): the
+        LSTM labels of ``table1_configs`` once per cell (``gru-`` prefixed for the GRU), in ``cells``' order."""
+        from ..._errors import ConfigError
+
+        bad = [c for c in cells if c not in ("lstm", "gru")]
+        if bad or not cells:
+            raise ConfigError(f"Table 1 cells must be 'lstm' and/or 'gru', got {cells!r}")
+        base = [label.removeprefix("gru-") for label in self.table1_configs]
+        base = list(dict.fromkeys(base))
+        labels = tuple(label if c == "lstm" else f"gru-{label}" for c in cells for label in base)
+        return dataclasses.replace(self, table1_configs=labels)
 
     def hash(self) -> str:
         return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]

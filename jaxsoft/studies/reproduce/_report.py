@@ -13,11 +13,20 @@ from pathlib import Path
 import numpy as np
 
 from ._config import BETA3_W, PAPER, ReproduceConfig
-from ._discussion import sim_discussion, table1_ranking, table2_discussion, table3_discussion, table4_discussion
+from ._discussion import (
+    sim_discussion,
+    table1_gru_comparison,
+    table1_ranking,
+    table2_discussion,
+    table3_discussion,
+    table4_discussion,
+)
 from ._run import _ms
 
 
-def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
+def _results_json(stages: dict, timing: dict, config: ReproduceConfig, *, by_model: dict | None = None) -> dict:
+    """``results.json`` of the main model's ``stages``; ``by_model`` (every model's stages) joins the models'
+    ``controllers`` stages in ``beyond.controllers``."""
     def table(name):
         return stages.get(name, {}).get("table", {})
 
@@ -35,7 +44,7 @@ def _results_json(stages: dict, timing: dict, config: ReproduceConfig) -> dict:
         "timing_s": timing,
         "config": dataclasses.asdict(config),
         "units": "percent of the working space (fig5b: mm)",
-        "beyond": _beyond_json(stages),
+        "beyond": _beyond_json(stages, by_model),
     }
 
 
@@ -52,11 +61,36 @@ def _elastica_json(stage: dict) -> dict:
                          "per_arm": fid["per_arm"]}}
 
 
-def _beyond_json(stages: dict) -> dict:
+def _controllers_of(stages: dict, by_model: dict | None) -> dict | None:
+    """The ``controllers`` stage of every plant model joined into one study result (plant models in run
+    order, the main one first), or the main model's stage record when it did not run (``available`` False).
+    A model whose stage did not run is left out and named under ``not_run``."""
+    from .._controllers_study import combine_controllers_results
+
+    main = stages.get("controllers")
+    if not main or not main.get("available") or not by_model:
+        return main
+    runs, missing = [], {}
+    for model, st in by_model.items():
+        ctrl = st.get("controllers")
+        if ctrl and ctrl.get("available") and "plants" in ctrl:
+            runs.append({k: v for k, v in ctrl.items() if k != "available"})
+        else:
+            missing[model] = (ctrl or {}).get("reason") or ("cached in a layout without per-model results: rerun "
+                                                             "the stage with --force" if ctrl else "its stage did not run")
+    if not runs:
+        return {"available": False, "reason": "; ".join(f"{m}: {r}" for m, r in missing.items())}
+    out = {"available": True, **combine_controllers_results(runs)}
+    if missing:
+        out["not_run"] = missing
+    return out
+
+
+def _beyond_json(stages: dict, by_model: dict | None = None) -> dict:
     from ..adapt import beyond_summary
 
     out = {}
-    ctrl = stages.get("controllers")
+    ctrl = _controllers_of(stages, by_model)
     if ctrl:
         out["controllers"] = ({k: v for k, v in ctrl.items() if k != "available"} if ctrl.get("available")
                               else {"available": False, "reason": ctrl.get("reason")})
@@ -103,7 +137,7 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path, *, b
     L += _section_table4(stages)
     L += _section_sim(stages)
     L += _section_elastica(stages)
-    L += _section_beyond(stages)
+    L += _section_beyond(stages, by_model)
     L += _section_timing(timing)
     return "\n".join(L)
 
@@ -252,15 +286,21 @@ def _section_table1(stages: dict, c: ReproduceConfig) -> list[str]:
     t1 = stages.get("table1", {})
     if not t1:
         return []
-    L = ["## Table 1: LSTM test error", "",
+    gru = [k for k in t1["table"] if k.startswith("gru-")]
+    L = ["## Table 1: LSTM test error" + (" (and the GRU in place of the LSTM)" if gru else ""), "",
          f"Trained on the first {t1.get('n_samples')} samples, at most {c.table1_max_epochs} epoch(s) each "
-         "(the epoch budget is what the full run's time limit allows for five models on a 2-core CPU).", "",
+         f"(the epoch budget is what the full run's time limit allows for {len(t1['table'])} models on a 2-core CPU)."
+         + (" The paper has no GRU rows; the ranking below compares the configurations the paper has."
+            if gru else ""), "",
          "| layers-window-hidden-dropout | ours (%) | paper (%) | best epoch / epochs |", "| --- | --- | --- | --- |"]
     for label, v in t1["table"].items():
         d = t1["details"][label]
         L.append(f"| {label} | {v['mean']:.2f} +- {v['std']:.2f} | {PAPER['table1'].get(label, '-')} | "
                  f"{d['best_epoch']} / {d['epochs_run']} |")
-    return L + ["", table1_ranking(t1["table"], t1["details"]), ""]
+    L += ["", table1_ranking(t1["table"], t1["details"])]
+    if gru:
+        L += ["", table1_gru_comparison(t1["table"])]
+    return L + [""]
 
 
 def _rows(details: dict, paper: dict) -> list[str]:
@@ -387,18 +427,21 @@ def _section_elastica(stages: dict) -> list[str]:
     return L + [line.replace("## ", "### ", 1) if line.startswith("## ") else line for line in body] + [""]
 
 
-def _section_beyond(stages: dict) -> list[str]:
-    """What this project does beyond the paper: every controller on every robot, the K fit, the online w."""
+def _section_beyond(stages: dict, by_model: dict | None = None) -> list[str]:
+    """What this project does beyond the paper: every controller on every robot (one table per plant model
+    of ``by_model``), the K fit, the online w."""
     from .._controllers_study import format_controllers_report
     from ..adapt import beyond_markdown
 
     L = []
-    ctrl, ad = stages.get("controllers"), stages.get("adapt")
+    ctrl, ad = _controllers_of(stages, by_model), stages.get("adapt")
     if ctrl or ad:
         L += ["# Beyond the paper", ""]
     if ctrl:
         if ctrl.get("available"):
             L += [format_controllers_report(ctrl), ""]
+            for model, reason in ctrl.get("not_run", {}).items():
+                L += [f"Plant model {model}: no controllers table ({reason}).", ""]
         else:
             L += ["## Every controller on every robot", "", f"Not run: {ctrl.get('reason')}.", ""]
     if ad:

@@ -33,7 +33,7 @@ def test_collect_train_evaluate_end_to_end(tmp_path, capsys):
     train_summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert np.isfinite(train_summary["train_loss"]) and np.isfinite(train_summary["val_loss"])
     assert train_summary["workspace_side"] == pytest.approx(ws["side"], abs=1e-3)
-    for controller in ("kinematics", "hybrid"):
+    for controller in ("kinematics", "hybrid", "adaptive"):
         assert main(["evaluate", "--plant", SPEC, "--checkpoint", str(run / "lstm.msgpack"), "--controller",
                      controller, "--w", "0.5", "--trajectory", "B", "--targets", "60", "--json", "--out", str(ev),
                      "--no-progress"]) == 0

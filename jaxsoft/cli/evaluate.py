@@ -24,8 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     add_plant_arguments(parser, required=True)
     parser.add_argument("--checkpoint", default=None, help="LSTM checkpoint (jaxsoft train on the plant's data); "
-                        "needed by lstm and hybrid, and gives the working space")
-    parser.add_argument("--controller", choices=CONTROLLER_KINDS, default="hybrid", help="which controller")
+                        "needed by lstm, hybrid and adaptive, and gives the working space")
+    parser.add_argument("--controller", choices=CONTROLLER_KINDS, default="hybrid", help="which controller: the LSTM, the kinematics controller, the hybrid with --w, or the adaptive hybrid "
+                             "(its weight follows the two controllers' evidence; --w is not used)")
     parser.add_argument("--w", type=float, default=0.1, help="the hybrid's weight of the kinematics action")
     parser.add_argument("--trajectory", default="A", help="A, B (resized to the working space) or a CSV file "
                         "of targets, one row per tick")

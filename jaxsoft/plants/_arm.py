@@ -38,7 +38,11 @@ from ._pneumatic import validate_params
 from .._types import Array, Float, PRNGKeyArray
 
 ARM_WORKSPACE_RAD = 2.4
-DEFAULT_DAMPING_RATE = 2.8  # 1/s: about critical damping of the nominal arm's first mode
+#: 1/s, mass-proportional. The rods of the paper's study are damped at this rate (an assumption: the
+#: authors' damping is not published); the arm's is chosen from the rod comparison: fitted by gradients to
+#: the 25 PyElastica rods (``jaxsoft elastica-study``, docs/elastica.md), the midpoint PRB arm's damping
+#: rate is 2.84 1/s (median, 2.77 to 3.14), within 1.3 % of the rods'; so both keep 2.8.
+DEFAULT_DAMPING_RATE = 2.8
 DEFAULT_MAX_TORQUE = 1.5e-3  # N m: the stiffest arm of the grid (15 kPa) reaches 2.4 rad at |a| < 1
 
 

@@ -21,7 +21,7 @@ from .._errors import ConfigError
 
 __all__ = ["CONTROLLER_KINDS", "collect_host_plant", "evaluate_host_plant", "resolve_workspace"]
 
-CONTROLLER_KINDS = ("lstm", "kinematics", "hybrid")
+CONTROLLER_KINDS = ("lstm", "kinematics", "hybrid", "adaptive")
 
 
 def _bar(total: int, desc: str, enabled: bool):
@@ -98,6 +98,11 @@ def _controller(kind: str, lstm, workspace: dict, obs_dim: int, w: float):
         raise ConfigError(f"the checkpoint's LSTM is for {config.obs_dim}-D positions, the plant has {obs_dim}")
     if kind == "lstm":
         return LSTMController(config), params
+    if kind == "adaptive":  # the online weight with its frozen hyper-parameters (docs/adaptive.md); w unused
+        from ..controllers._adaptive import AdaptiveHybridController, adaptive_params
+
+        return (AdaptiveHybridController(LSTMController(config), kin),
+                adaptive_params(params, kin_params))
     return make_hybrid(config, params, kinematics=kin, kinematics_params=kin_params, w=w)
 
 

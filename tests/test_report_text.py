@@ -202,3 +202,47 @@ def test_beyond_controllers_joins_every_plant_models_stage():
     js = _beyond_json(partial[models[0]], partial)["controllers"]
     assert js["plant_models"] == models[:1] and js["not_run"] == {models[1]: "its stage did not run"}
     assert f"Plant model {models[1]}: no controllers table (its stage did not run)." in "\n".join(_section_beyond(partial[models[0]], partial))
+
+
+def _rod_stage(hybrid, cc, adaptive, base, mid):
+    arms = [{"E_pa": 10e3, "nu": 0.5, "Hybrid": _ms(hybrid), "CC": _ms(cc), "Adaptive": _ms(adaptive)}]
+    study = {"Hybrid": _ms(hybrid), "CC": _ms(cc), "Adaptive": _ms(adaptive), "per_arm": arms,
+             "paper": {"Hybrid": _ms(2.8, 3.4), "CC": _ms(3.0, 3.9)},
+             "config": {"plant": "ElasticaArm(n_elements=30)", "n_trials": 3, "n_steps": 80, "n_data": 1000,
+                        "cc": {"integral_gain_per_max_torque": 0.1}}}
+    row = {"E_pa": 10e3, "nu": 0.5, "analytic_base": base, "analytic_midpoint": mid, "analytic_base_gain_matched": base,
+           "analytic_midpoint_gain_matched": mid, "fitted": 0.5, "fitted_damping_rate": 2.84}
+    summary = {k: {"mean": row[k], "max": row[k]} for k in ("analytic_base", "analytic_midpoint", "analytic_base_gain_matched",
+                                                          "analytic_midpoint_gain_matched", "fitted")}
+    fidelity = {"per_arm": [row], "summary": summary, "config": {"definition": "RMS", "rod_damping_rate": 2.8},
+                "fitted_damping_rate": {"median": 2.84, "min": 2.77, "max": 3.14}}
+    return {"available": True, "study": study, "fidelity": fidelity}
+
+
+def test_rod_study_sentences_follow_the_figures():
+    from jaxsoft.studies._elastica_report import fidelity_sentences, study_sentences
+
+    worse = " ".join(study_sentences(_rod_stage(12.6, 3.6, 3.7, 3.3, 2.0)["study"]))
+    better = " ".join(study_sentences(_rod_stage(2.5, 3.6, 2.0, 3.3, 2.0)["study"]))
+    assert "is above the CC controller's" in worse and "the opposite order" in worse
+    assert "is below the CC controller's" in better and "the same order" in better
+    assert "Hybrid: 12.60 % here, higher than the paper's 2.8 %" in worse
+    assert "Hybrid: 2.50 % here, lower than the paper's 2.8 %" in better
+    assert "(3.70 %) is below the fixed w = 0.1 hybrid (12.60 %)" in worse
+    assert "(2.00 %) is below" in better and "above the fixed" not in better
+    assert "segments' midpoints are closer" in " ".join(fidelity_sentences(_rod_stage(1, 1, 1, 3.3, 0.6)["fidelity"]))
+    assert "segments' bases are closer" in " ".join(fidelity_sentences(_rod_stage(1, 1, 1, 0.6, 3.3)["fidelity"]))
+
+
+def test_reproduce_report_and_json_carry_the_rod_study():
+    from jaxsoft.studies.reproduce._report import _elastica_json, _section_elastica
+
+    stage = _rod_stage(12.6, 3.6, 3.7, 3.3, 2.0)
+    text = "\n".join(_section_elastica({"elastica_study": stage}))
+    assert "## Simulation study on PyElastica rods" in text and "### The PRB arm against the rod" in text
+    assert "| Hybrid | 12.60 +- 1.00 | 2.80 +- 3.40 |" in text
+    js = _elastica_json(stage)
+    assert js["available"] and js["Hybrid"] == {"mean": 12.6, "std": 1.0} and js["fidelity"]["fitted_damping_rate"]["median"] == 2.84
+    missing = {"available": False, "reason": 'PyElastica is not installed: pip install "jaxsoft[elastica]"'}
+    assert _elastica_json(missing) == missing
+    assert "Not run: PyElastica is not installed" in "\n".join(_section_elastica({"elastica_study": missing}))

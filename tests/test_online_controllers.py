@@ -400,7 +400,7 @@ def test_quick_study_one_model_equals_its_part_of_the_two_model_run(tiny_study):
 
 
 def test_report_has_one_table_per_model_and_computed_comparisons(tiny_study):
-    from jaxsoft.studies._controllers_study import format_controllers_report, table_comparisons
+    from jaxsoft.studies._controllers_report import format_controllers_report, table_comparisons
 
     md = format_controllers_report(tiny_study)
     assert md.count("### The table on ") == 2 and "## Plant model: memory" in md and "## Plant model: quasi_static" in md

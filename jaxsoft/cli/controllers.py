@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._errors import JaxsoftError
-    from ..studies._controllers_study import ControllersStudyConfig, format_controllers_report, run_controllers_study
+    from ..studies._controllers_report import format_controllers_report
+    from ..studies._controllers_study import ControllersStudyConfig, run_controllers_study
 
     overrides = {"seed": args.seed}
     for flag, field in (("samples", "n_samples"), ("lstm", "lstm"), ("gru", "gru"), ("max_epochs", "max_epochs"),

@@ -430,7 +430,7 @@ def _section_elastica(stages: dict) -> list[str]:
 def _section_beyond(stages: dict, by_model: dict | None = None) -> list[str]:
     """What this project does beyond the paper: every controller on every robot (one table per plant model
     of ``by_model``), the K fit, the online w."""
-    from .._controllers_study import format_controllers_report
+    from .._controllers_report import format_controllers_report
     from ..adapt import beyond_markdown
 
     L = []

@@ -56,7 +56,6 @@ def run(args: argparse.Namespace) -> int:
     parts = _parts(args.parts)
     _positive("--workers", args.workers)
     _positive("--trials", args.trials)
-    _positive("--elements", args.elements)
     if args.elements is not None and args.elements < 4:
         raise CLIError(f"--elements must be >= 4, got {args.elements}")
     if not elastica_available():

@@ -161,24 +161,16 @@ def rod_closed_loops(e_pa: float, nu: float, seed: int, targets: np.ndarray, spe
     """Each controller of ``specs`` on one rod along ``targets (T, 1)``, the same actuation noise (``seed``)
     for each. Returns ``{name: {"tips": [...], "actions": [...]}}`` (rad, action). Runs in a worker."""
     from ..plants._elastica import ElasticaArm
+    from ._elastica import _run_closed_loop
 
     rod = ElasticaArm(arm_params(e_pa, nu), n_elements=n_elements, safety=safety, seed=seed)
     out = {}
     for spec in specs:
-        host = _build_host(spec)
-        host.reset()
-        obs = rod.reset()
-        tips, actions = [], []
-        for target in np.asarray(targets):
-            action = host(obs, target)
-            try:
-                obs = rod.step(action)
-            except FloatingPointError:
-                tips += [float("nan")] * (len(targets) - len(tips))
-                break
-            tips.append(float(obs[0]))
-            actions.append(float(np.asarray(action).reshape(-1)[0]))
-        out[spec["name"]] = {"tips": tips, "actions": actions}
+        try:
+            tips, actions = _run_closed_loop(_build_host(spec), rod.reset, rod.step, np.asarray(targets))
+        except FloatingPointError:  # the rod diverged: a run of NaN, left out of the figures as diverged
+            tips, actions = np.full((len(targets), 1), np.nan), np.full((len(targets), 1), np.nan)
+        out[spec["name"]] = {"tips": tips[:, 0].tolist(), "actions": actions[:, 0].tolist()}
     return out
 
 
@@ -186,13 +178,11 @@ def nominal_rod_data(seed: int, config: ElasticaStudyConfig) -> tuple[np.ndarray
     """``(positions (T + 1, 1) rad, actions (T, 1))`` of the nominal rod under the study's random actuation
     (the action sequence of :func:`jaxsoft.studies._sim_study.nominal_arm_data` with the same seed)."""
     from ..plants._elastica import ElasticaArm
-    from ..plants._rollout import random_smooth_actions
-    from ._sim_study import _study_keys
+    from ._sim_study import data_keys, study_actions
 
-    lo, hi = config.data_action_range
-    k_act, _ = jax.random.split(_study_keys(seed)[0])
-    actions = np.asarray(random_smooth_actions(k_act, config.n_data, 1, config.data_max_delta, low=lo, high=hi,
-                                               start=jnp.asarray([lo])), np.float64)
+    k_act, _ = data_keys(seed)
+    actions = np.asarray(study_actions(k_act, config.n_data, config.data_max_delta, config.data_action_range),
+                         np.float64)
     rod = ElasticaArm(arm_params(10e3, 0.5), n_elements=config.n_elements, safety=config.safety, seed=seed)
     positions = [rod.reset()]
     for a in actions:
@@ -262,24 +252,14 @@ def _cached_data(store: _Store, seed: int, cfg: ElasticaStudyConfig):
             return z["positions"], z["actions"]
     positions, actions = nominal_rod_data(seed, cfg)
     if path is not None:
-        import io
+        from .._io import atomic_write
 
-        from .._io import atomic_write_bytes
-
-        buf = io.BytesIO()
-        np.savez(buf, positions=positions, actions=actions)
-        atomic_write_bytes(path, buf.getvalue())
+        atomic_write(path, lambda f: np.savez(f, positions=positions, actions=actions))
     return positions, actions
 
 
 def _spec_key(payload: dict) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=lambda x: np.asarray(x).tolist()).encode()).hexdigest()[:16]
-
-
-def _summary(errors: np.ndarray) -> dict:
-    from ._sim_study import _summary as summary
-
-    return summary(errors)
 
 
 def run_elastica_study(
@@ -305,7 +285,7 @@ def run_elastica_study(
     from ..loop._metrics import ARM_ERROR_DEFINITION, step_errors_pct
     from ..plants._elastica import import_elastica
     from ..plants._robots import arm_grid
-    from ._sim_study import PAPER_SIM_STUDY, _plot, test_trajectory, tuning_trajectory
+    from ._sim_study import PAPER_SIM_STUDY, _plot, _summary, test_trajectory, tuning_trajectory
 
     import_elastica()
     cfg = config if config is not None else (ElasticaStudyConfig.quick() if quick else ElasticaStudyConfig())

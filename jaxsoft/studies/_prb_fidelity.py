@@ -97,11 +97,9 @@ class FidelityConfig:
 
 def torque_sequence(seed: int, config: FidelityConfig) -> np.ndarray:
     """Actions ``(n_periods, 1)``: the study's random smooth actuation with ``seed``."""
-    from ..plants._rollout import random_smooth_actions
+    from ._sim_study import study_actions
 
-    lo, hi = config.action_range
-    a = random_smooth_actions(jax.random.PRNGKey(seed), config.n_periods, 1, config.max_delta, low=lo, high=hi,
-                              start=jnp.asarray([lo]))
+    a = study_actions(jax.random.PRNGKey(seed), config.n_periods, config.max_delta, config.action_range)
     return np.asarray(a, np.float64)
 
 
@@ -189,7 +187,6 @@ def _gain_matched_rms_pct(prb, rod) -> np.ndarray:
 def _rod_responses(cfg: FidelityConfig, tasks: list[dict], cache_dir, progress: bool) -> list[np.ndarray]:
     """The rods' responses, from ``cache_dir/prb_fidelity_rods.npz`` when it holds this configuration's."""
     import hashlib
-    import io
     import json
 
     key = hashlib.sha256(json.dumps([{k: (np.asarray(v).round(12).tolist() if k == "actions" else v)
@@ -201,12 +198,10 @@ def _rod_responses(cfg: FidelityConfig, tasks: list[dict], cache_dir, progress: 
                 return list(z["rods"])
     rods = parallel_map(rod_tip_response, tasks, workers=cfg.workers, desc="rods", progress=progress)
     if path is not None:
-        from .._io import atomic_write_bytes
+        from .._io import atomic_write
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        np.savez(buf, key=key, rods=np.stack(rods))
-        atomic_write_bytes(path, buf.getvalue())
+        atomic_write(path, lambda f: np.savez(f, key=key, rods=np.stack(rods)))
     return rods
 
 

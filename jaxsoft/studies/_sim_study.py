@@ -268,6 +268,18 @@ def _study_keys(seed: int):
     return jax.random.split(jax.random.PRNGKey(seed), 4)
 
 
+def study_actions(key, n_periods: int, max_delta: float, action_range) -> jax.Array:
+    """The study's random smooth actuation ``(n_periods, 1)``: steps of at most ``max_delta``, reflected into
+    ``action_range``, starting at its low end. Shared by the PRB data, the rod data and the fidelity runs."""
+    lo, hi = action_range
+    return random_smooth_actions(key, n_periods, 1, max_delta, low=lo, high=hi, start=jnp.asarray([lo]))
+
+
+def data_keys(seed: int):
+    """``(actions, plant noise)`` keys of a study seed's data run (PRB arm and rod alike)."""
+    return jax.random.split(_study_keys(seed)[0])
+
+
 def nominal_arm_data(seed: int = 0, config: SimStudyConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The study's dataset: ``config.n_data`` periods of random smooth actuation on the nominal arm.
 
@@ -277,9 +289,8 @@ def nominal_arm_data(seed: int = 0, config: SimStudyConfig | None = None) -> tup
     cfg = SimStudyConfig() if config is None else config
     plant = SoftArm(period_s=cfg.period_s)
     nominal = arm_params(10e3, 0.5)
-    lo, hi = cfg.data_action_range
-    k_act, k_plant = jax.random.split(_study_keys(seed)[0])
-    actions = random_smooth_actions(k_act, cfg.n_data, 1, cfg.data_max_delta, low=lo, high=hi, start=jnp.asarray([lo]))
+    k_act, k_plant = data_keys(seed)
+    actions = study_actions(k_act, cfg.n_data, cfg.data_max_delta, cfg.data_action_range)
     obs = jax.jit(rollout, static_argnums=0)(plant, nominal, actions, k_plant)
     p0 = plant.position(nominal, plant.init(nominal))
     positions = np.concatenate([np.asarray(p0)[None], np.asarray(obs)], axis=0)

@@ -1,5 +1,5 @@
 """Paper-style eager PyTorch baseline alone (JSON): one robot at a time, one LSTM forward per tick, K fitted
-by 5 Adam steps and the action by 5 more per tick (``jaxsoft.studies._bench.TorchEagerHybrid``), closing the loop
+by 5 Adam steps and the action by 5 more per tick (``jaxsoft.studies._bench_torch.TorchEagerHybrid``), closing the loop
 on the jitted per-robot plant step. Needs the ``bench`` extra (``pip install -e '.[bench]'``, torch 2.13.0
 CPU build).
 
@@ -29,9 +29,8 @@ def main(argv=None) -> dict:
         closed_loop_setup,
         environment,
         peak_rss_mb,
-        torch_available,
-        torch_eager_throughput,
     )
+    from jaxsoft.studies._bench_torch import torch_available, torch_eager_throughput
 
     ok, reason = torch_available()
     if ok and args.threads:

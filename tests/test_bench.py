@@ -13,8 +13,8 @@ from jaxsoft.studies._bench import (
     peak_rss_mb,
     time_compiled,
     time_host,
-    torch_available,
 )
+from jaxsoft.studies._bench_torch import torch_available
 from jaxsoft.controllers._lstm import LSTMConfig, init_lstm_params, lstm_action
 from jaxsoft.cli import main
 
@@ -84,7 +84,7 @@ requires_torch = pytest.mark.skipif(not torch_available()[0], reason="the torch 
 def test_torch_eager_hybrid_computes_what_the_jax_hybrid_does():
     """The baseline is only fair if it does the same work: same LSTM output and the same K / action by
     Adam, tick by tick, as jaxsoft's hybrid on the same observations."""
-    from jaxsoft.studies._bench import TorchEagerHybrid
+    from jaxsoft.studies._bench_torch import TorchEagerHybrid
     from jaxsoft.controllers._interface import HostController
 
     setup = closed_loop_setup("2-3-16", w=0.3)
@@ -145,10 +145,27 @@ def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_pat
         assert result["speedup_vs_torch_eager"] is None and "torch" in result["speedup_vs_torch_eager_reason"]
 
 
+def test_bench_splits_the_robots_over_cpu_host_devices_in_a_child_process(capsys):
+    """``--cpu-devices 2``: the closed loop is also timed with its robots split over two host devices (in a
+    child process), and the headline speedups use the faster of the two configurations."""
+    rc = main(["bench", "--json", "--batches", "2,4", "--ticks", "2", "--lstm", "1-3-8", "--cpu-devices", "2"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["devices"] == 2 and set(result["robot_steps_per_s_all_devices"]) == {"2", "4"}
+    best_one = max(result["robot_steps_per_s"].values())
+    best_all = max(result["robot_steps_per_s_all_devices"].values())
+    best = max(best_one, best_all)
+    assert result["speedup_devices"] == (2 if best_all > best_one else 1)
+    assert result["speedup_vs_python_loop"] == pytest.approx(
+        best / result["python_loop"]["robot_steps_per_s"], rel=0.01, abs=0.051)
+    assert jax.local_device_count() == 1  # this process kept JAX's single CPU device
+
+
 @pytest.mark.parametrize("args, needle", [(["--batches", "0"], "--batches must be integers >= 1"),
                                           (["--batches", "a"], "comma-separated integers"),
                                           (["--lstm", "4-x-128"], "layers-window-hidden"),
-                                          (["--ticks", "0"], "--ticks must be >= 1")])
+                                          (["--ticks", "0"], "--ticks must be >= 1"),
+                                          (["--cpu-devices", "0"], "--cpu-devices must be >= 1")])
 def test_bench_cli_user_errors(capsys, args, needle):
     assert main(["bench", *args]) == 2
     assert needle in capsys.readouterr().err

@@ -104,3 +104,56 @@ def test_gradient_matches_finite_differences_and_is_finite():
     dot = jax.jit(lambda a, b: sum(jnp.sum(x * y) for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b))))
     analytic = dot(g, direction)
     np.testing.assert_allclose(float(fd), float(analytic), rtol=2e-2, atol=1e-4)
+
+
+def _reference_lstm(cfg, variables, x, mask=None):
+    """Eq. 1 written plainly: one layer after the other, a ``lax.scan`` over the window each, the logistic
+    function as ``jax.nn.sigmoid`` (the layer-by-layer form the wavefront replaced)."""
+    p = variables["params"]
+    h_seq = x
+    for layer in range(cfg.layers):
+        gates_in = h_seq @ p[f"w_in_{layer}"] + p[f"b_{layer}"]
+
+        def cell(carry, g_in, w_h=p[f"w_h_{layer}"]):
+            h, c = carry
+            i, f, gg, o = jnp.split(g_in + h @ w_h, 4)
+            c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(gg)
+            h = jax.nn.sigmoid(o) * jnp.tanh(c)
+            return (h, c), h
+
+        zeros = jnp.zeros((cfg.hidden,))
+        _, h_seq = jax.lax.scan(cell, (zeros, zeros), gates_in)
+        if mask is not None and layer < cfg.layers - 1:
+            h_seq = h_seq * mask[layer]
+    return h_seq[-1] @ p["head"]["kernel"] + p["head"]["bias"]
+
+
+@pytest.mark.parametrize("layers, window", [(4, 10), (3, 2), (1, 5)])
+def test_wavefront_lstm_equals_layer_by_layer_scan(layers, window):
+    """The unrolled wavefront (every anti-diagonal of the layer x step grid at once) computes Eq. 1 as the
+    layer-by-layer scan does, with and without dropout masks, and with fewer steps than layers."""
+    cfg = LSTMConfig(layers=layers, window=window, hidden=16)
+    net = _net(cfg)
+    variables = init_lstm_params(cfg, jax.random.PRNGKey(5)).variables
+    x = jnp.asarray(np.random.default_rng(6).normal(size=(8, cfg.window, cfg.features)), jnp.float32)
+    masks = dropout_masks(jax.random.PRNGKey(7), 0.3, 8, cfg)
+    got = jax.jit(jax.vmap(lambda xx: net.apply(variables, xx)))(x)
+    want = jax.jit(jax.vmap(lambda xx: _reference_lstm(cfg, variables, xx)))(x)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=0, atol=1e-5)
+    got_m = jax.jit(jax.vmap(lambda xx, m: net.apply(variables, xx, m)))(x, masks)
+    want_m = jax.jit(jax.vmap(lambda xx, m: _reference_lstm(cfg, variables, xx, m)))(x, masks)
+    np.testing.assert_allclose(np.asarray(got_m), np.asarray(want_m), rtol=0, atol=1e-5)
+    if layers > 1:  # the masks reached the network (one layer has no dropout between layers)
+        assert float(jnp.max(jnp.abs(got_m - got))) > 1e-3
+    else:
+        np.testing.assert_array_equal(np.asarray(got_m), np.asarray(got))
+
+
+def test_default_lstm_forward_within_1e_5_of_the_scan_form():
+    """Issue 15's numerics bound on the paper's 4-10-128 network at a trained-network scale of inputs."""
+    cfg = LSTMConfig()
+    variables = init_lstm_params(cfg, jax.random.PRNGKey(8)).variables
+    x = jnp.asarray(np.random.default_rng(9).normal(size=(64, cfg.window, cfg.features)) * 2, jnp.float32)
+    got = jax.jit(jax.vmap(lambda xx: _net(cfg).apply(variables, xx)))(x)
+    want = jax.jit(jax.vmap(lambda xx: _reference_lstm(cfg, variables, xx)))(x)
+    assert float(jnp.max(jnp.abs(got - want))) <= 1e-5

@@ -16,6 +16,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ticks", type=int, default=None, help="control ticks per timed run (default 50; quick 10)")
     parser.add_argument("--lstm", default="4-10-128", help="LSTM layers-window-hidden (default 4-10-128)")
     parser.add_argument("--out", default=None, help="also write the JSON object to this file")
+    parser.add_argument("--cpu-devices", type=int, default=None,
+                        help="also time the closed loop with its robots split over this many CPU host devices (one per "
+                             "core is the useful choice), as a sweep splits its variants; measured in a child "
+                             "process, so every other figure and baseline keeps JAX's default single CPU device")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,13 +33,16 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--batches must be integers >= 1, got {args.batches!r}")
     if args.ticks is not None and args.ticks < 1:
         raise CLIError(f"--ticks must be >= 1, got {args.ticks}")
+    if args.cpu_devices is not None and args.cpu_devices < 1:
+        raise CLIError(f"--cpu-devices must be >= 1, got {args.cpu_devices}")
     from ..controllers._lstm import LSTMConfig
 
     LSTMConfig.from_label(args.lstm)  # a bad label fails here, before any work (ConfigError: exit 2)
     if args.out:
         check_output(args.out)
     log = None if args.json else (lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True))
-    result = run_benchmarks(quick=args.quick, batches=batches, ticks=args.ticks, lstm_label=args.lstm, log=log)
+    result = run_benchmarks(quick=args.quick, batches=batches, ticks=args.ticks, lstm_label=args.lstm, log=log,
+                            devices=args.cpu_devices)
     text = json.dumps(result, indent=None if args.json else 2)
     print(text)
     if args.out:

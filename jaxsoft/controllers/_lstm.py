@@ -204,31 +204,56 @@ class LSTMNet(nn.Module):
         uniform = lambda key, shape, dtype=jnp.float32: jax.random.uniform(  # noqa: E731
             key, shape, dtype, -bound, bound
         )
+        if self.cell == "lstm":
+            return nn.Dense(self.act_dim, name="head")(self._lstm_top(x, dropout_mask, uniform))
         h_seq = x
         for layer in range(self.layers):
-            if self.cell == "gru":
-                h_seq = self._gru_layer(layer, h_seq, uniform)
-                if dropout_mask is not None and layer < self.layers - 1:
-                    h_seq = h_seq * dropout_mask[layer]
-                continue
-            w_in = self.param(f"w_in_{layer}", uniform, (h_seq.shape[-1], 4 * H))
-            w_h = self.param(f"w_h_{layer}", uniform, (H, 4 * H))
-            b = self.param(f"b_{layer}", uniform, (4 * H,))
-            gates_in = h_seq @ w_in + b  # (window, 4H): input projection for all steps at once
-
-            def cell(carry, g_in, w_h=w_h):
-                h, c = carry
-                g = g_in + h @ w_h
-                i, f, gg, o = jnp.split(g, 4)
-                c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(gg)
-                h = jax.nn.sigmoid(o) * jnp.tanh(c)
-                return (h, c), h
-
-            zeros = jnp.zeros((H,), gates_in.dtype)
-            _, h_seq = jax.lax.scan(cell, (zeros, zeros), gates_in)
+            h_seq = self._gru_layer(layer, h_seq, uniform)
             if dropout_mask is not None and layer < self.layers - 1:
                 h_seq = h_seq * dropout_mask[layer]
         return nn.Dense(self.act_dim, name="head")(h_seq[-1])
+
+    def _lstm_top(self, x, dropout_mask, uniform):
+        """The top layer's last hidden state of the stacked LSTM (Eq. 1), computed as a wavefront.
+
+        Cell ``(layer l, step t)`` needs only ``(l - 1, t)`` and ``(l, t - 1)``, so the cells of one
+        anti-diagonal ``l + t = s`` are independent: the window (fixed and short) is unrolled and the
+        ``window + layers - 1`` waves are emitted in order, which lets XLA overlap the products of a wave's
+        layers instead of running ``layers`` scans one after the other. Layer 0's input projection of all
+        steps is one product; a deeper layer's input and recurrent products are one product of
+        ``[h_below, h]`` with the stacked ``[w_in; w_h]``. The sigmoid is written as
+        ``0.5 tanh(x / 2) + 0.5`` (the same function; one transcendental that XLA vectorises well on a
+        CPU). Parameters and their names are those of a layer-by-layer ``lax.scan``, which this equals to
+        float rounding (``tests/test_lstm.py``).
+        """
+        H, L, W = self.hidden, self.layers, x.shape[0]
+        weights = []
+        for layer in range(L):
+            n_in = x.shape[-1] if layer == 0 else H
+            w_in = self.param(f"w_in_{layer}", uniform, (n_in, 4 * H))
+            w_h = self.param(f"w_h_{layer}", uniform, (H, 4 * H))
+            b = self.param(f"b_{layer}", uniform, (4 * H,))
+            weights.append((w_in, w_h, b))
+        gates0 = x @ weights[0][0] + weights[0][2]  # (window, 4H): layer 0's input projection, all steps
+        stacked = [None] + [jnp.concatenate([w_in, w_h], axis=0) for w_in, w_h, _ in weights[1:]]
+        zeros = jnp.zeros((H,), gates0.dtype)
+        h, c = [zeros] * L, [zeros] * L
+        for s in range(W + L - 1):
+            h_new, c_new = list(h), list(c)
+            for layer in range(max(0, s - W + 1), min(L, s + 1)):
+                t = s - layer
+                if layer == 0:
+                    g = gates0[t] + h[0] @ weights[0][1]
+                else:
+                    below = h[layer - 1]  # layer - 1 at step t, from the previous wave
+                    if dropout_mask is not None:
+                        below = below * dropout_mask[layer - 1, t]
+                    g = jnp.concatenate([below, h[layer]]) @ stacked[layer] + weights[layer][2]
+                i, f, gg, o = jnp.split(g, 4)
+                c_new[layer] = _sigmoid(f) * c[layer] + _sigmoid(i) * jnp.tanh(gg)
+                h_new[layer] = _sigmoid(o) * jnp.tanh(c_new[layer])
+            h, c = h_new, c_new
+        return h[L - 1]
 
     def _gru_layer(self, layer: int, h_seq, uniform):
         """One GRU layer over the sequence (PyTorch's equations and gate order ``r, z, n``)::
@@ -255,6 +280,11 @@ class LSTMNet(nn.Module):
 
         _, out = jax.lax.scan(cell, jnp.zeros((H,), gates_in.dtype), gates_in)
         return out
+
+
+def _sigmoid(x):
+    """The logistic function as ``0.5 tanh(x / 2) + 0.5``."""
+    return 0.5 * jnp.tanh(0.5 * x) + 0.5
 
 
 def dropout_masks(key, rate, batch: int, config: LSTMConfig) -> Float[Array, "batch layers_1 window hidden"]:

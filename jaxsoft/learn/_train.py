@@ -201,10 +201,25 @@ def evaluate(config: LSTMConfig, params: LSTMParams, positions, actions) -> dict
     return {"mse": mse, "error_pct": float(_error_pct(pred, jnp.asarray(win.a), params.norm)), "n": len(win.y)}
 
 
+def _over_models(fn, in_axes, n_models: int):
+    """``fn`` mapped over a leading model axis: ``jax.vmap`` for several models; for one, the axis is
+    squeezed off and put back, so the network's products stay plain matrix products. (A vmap over a model
+    axis of size 1 turns every product of the unrolled LSTM into a batched product with a batch of one,
+    which XLA's CPU backend runs about 3x slower: 46 against 18 ms per training step at batch 64.)"""
+    if n_models > 1:
+        return jax.vmap(fn, in_axes=in_axes)
+
+    def one(*args):
+        args = [a if ax is None else jax.tree_util.tree_map(lambda leaf: leaf[0], a) for a, ax in zip(args, in_axes)]
+        return jax.tree_util.tree_map(lambda leaf: leaf[None], fn(*args))
+
+    return one
+
+
 @functools.lru_cache(maxsize=16)
-def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int):
-    """Compiled (vmapped over models) epoch and validation functions; cached so that a second training
-    run of the same shapes does not recompile."""
+def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int, n_models: int = 1):
+    """Compiled epoch and validation functions over a leading model axis of ``n_models``; cached so that a
+    second training run of the same shapes does not recompile."""
     net = _net(config)
     tx = optax.adam(lr)
 
@@ -232,8 +247,8 @@ def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int):
         return jnp.mean((_predict(config, variables, x) - y) ** 2)
 
     models = (0, 0, 0, 0, None, None)
-    epoch_m = jax.jit(jax.vmap(epoch, in_axes=models))
-    val_m = jax.jit(jax.vmap(val_loss, in_axes=(0, None, None)))
+    epoch_m = jax.jit(_over_models(epoch, models, n_models))
+    val_m = jax.jit(_over_models(val_loss, (0, None, None), n_models))
     return tx, epoch_m, val_m
 
 
@@ -251,11 +266,11 @@ def _select(take_new, new, old):
 
 
 @functools.lru_cache(maxsize=16)
-def _error_fn(config: LSTMConfig):
+def _error_fn(config: LSTMConfig, n_models: int = 1):
     def err(variables_m, x, a, norm):
         return _error_pct(_predict(config, variables_m, x), a, norm)
 
-    return jax.jit(jax.vmap(err, in_axes=(0, None, None, None)))
+    return jax.jit(_over_models(err, (0, None, None, None), n_models))
 
 
 def train_lstm_group(
@@ -319,7 +334,7 @@ def train_lstm_group(
     a_va = jnp.asarray(win.a[i_val:i_test])
 
     n_batches = i_val // tc.batch_size
-    tx, epoch_m, val_m = _build_fns(base, float(tc.lr), int(tc.batch_size), n_batches)
+    tx, epoch_m, val_m = _build_fns(base, float(tc.lr), int(tc.batch_size), n_batches, len(configs))
 
     keys = [jax.random.split(jax.random.PRNGKey(int(s))) for s in seeds]
     init_keys = jnp.stack([k[0] for k in keys])
@@ -376,7 +391,7 @@ def train_lstm_group(
     if bar is not None:
         bar.close()
 
-    err_m = _error_fn(base)
+    err_m = _error_fn(base, len(configs))
     test_err = np.asarray(err_m(best_vars, x_te, a_te, norm))
     val_err = np.asarray(err_m(best_vars, x_va, a_va, norm))
     compile_est = max(0.0, epoch_times[0] - float(np.median(epoch_times))) if epoch_times else 0.0

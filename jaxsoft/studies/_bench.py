@@ -226,24 +226,70 @@ def _robots_and_targets(batch: int, ticks: int, seed: int = 1):
     return robots, keys, targets
 
 
-def closed_loop_throughput(setup: ClosedLoopSetup, batch: int, ticks: int, repeats: int = 3) -> dict:
+def closed_loop_throughput(setup: ClosedLoopSetup, batch: int, ticks: int, repeats: int = 3,
+                           devices: int = 1) -> dict:
     """Robot-steps/s of ``batch`` robots tracking ``ticks`` targets: one jitted ``vmap`` of
-    :func:`jaxsoft.loop._closed_loop.closed_loop` over robots and noise keys (controller parameters shared)."""
+    :func:`jaxsoft.loop._closed_loop.closed_loop` over robots and noise keys (controller parameters shared).
+
+    With ``devices > 1`` the robot axis is split over the first ``devices`` local devices as a sweep splits
+    its variants (:func:`jaxsoft.loop._sharding.shard_variants`; on a CPU, host devices from
+    ``jax_num_cpu_devices``, one per core); ``batch`` must then be a multiple of ``devices``."""
     from ..loop._closed_loop import closed_loop
 
     robots, keys, targets = _robots_and_targets(batch, ticks)
 
-    def run(robots, ctrl_params, targets, keys):
+    def run(robots, keys, ctrl_params, targets):
         res = jax.vmap(closed_loop, in_axes=(None, None, 0, None, None, 0))(
             setup.plant, setup.controller, robots, ctrl_params, targets, keys)
         return res.positions
 
-    fn = lambda r, c, t, k: run(r, c, t, k)
-    timing, pos = time_compiled(fn, robots, setup.ctrl_params, targets, keys, repeats=repeats)
+    if devices > 1:
+        from ..loop._sharding import shard_variants, to_global, variant_mesh
+        from jax.sharding import PartitionSpec
+
+        if batch % devices:
+            raise ValueError(f"batch {batch} is not a multiple of the {devices} devices")
+        mesh = variant_mesh(jax.local_devices()[:devices])
+        fn = shard_variants(run, mesh, n_sharded=2, n_replicated=2)
+        robots, keys = to_global((robots, keys), mesh, PartitionSpec("variants"))
+    else:
+        fn = run
+    timing, pos = time_compiled(fn, robots, keys, setup.ctrl_params, targets, repeats=repeats)
     if not bool(jnp.all(jnp.isfinite(pos))):
         raise FloatingPointError("non-finite positions in the closed-loop benchmark")
-    return {"batch": batch, "ticks": ticks, "robot_steps_per_s": batch * ticks / timing.median_s,
+    return {"batch": batch, "ticks": ticks, "devices": devices, "robot_steps_per_s": batch * ticks / timing.median_s,
             **timing.as_dict()}
+
+
+def _sharded_in_process(devices: int, batches, ticks: int, repeats: int, lstm_label: str,
+                        plant_model: str) -> dict:
+    if not 1 <= devices <= jax.local_device_count():
+        raise ValueError(f"devices must be in [1, {jax.local_device_count()}], got {devices}")
+    setup = closed_loop_setup(lstm_label, plant_model=plant_model)
+    return {str(b): round(closed_loop_throughput(setup, b, ticks, repeats=repeats, devices=devices)
+                          ["robot_steps_per_s"], 1) for b in batches}
+
+
+def sharded_throughput(devices: int, batches, ticks: int, repeats: int, lstm_label: str = "4-10-128",
+                       plant_model: str = "memory") -> dict:
+    """Closed-loop robot-steps/s by batch with the robots split over ``devices`` devices.
+
+    On a CPU the devices are host devices (``jax_num_cpu_devices``), which must be chosen before JAX's first
+    computation and change how XLA threads every program; so they live in a child process, and the caller's
+    figures (the matmul peak, the baselines) keep the default single CPU device. On an accelerator the local
+    devices are used in this process."""
+    import json
+    import subprocess
+    import sys
+
+    if jax.default_backend() != "cpu":
+        return _sharded_in_process(devices, batches, ticks, repeats, lstm_label, plant_model)
+    spec = json.dumps({"devices": int(devices), "batches": [int(b) for b in batches], "ticks": int(ticks),
+                       "repeats": int(repeats), "lstm_label": lstm_label, "plant_model": plant_model})
+    proc = subprocess.run([sys.executable, "-m", "jaxsoft.studies._bench", spec], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the {devices}-device closed-loop benchmark failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def tick_breakdown(setup: ClosedLoopSetup, batch: int, ticks: int, repeats: int = 3) -> dict:
@@ -346,178 +392,15 @@ def python_loop_throughput(setup: ClosedLoopSetup, robots: int, ticks: int) -> d
             "compile_s": round(compile_s, 3), "median_s": round(timing.median_s, 4)}
 
 
-# --- baseline (b): paper-style eager PyTorch ----------------------------------------------------------
-
-
-def torch_available() -> tuple[bool, str | None]:
-    """``(True, None)`` if PyTorch imports, else ``(False, reason)``."""
-    try:
-        import torch  # noqa: F401
-    except ImportError as exc:
-        return False, f"torch is not installed (pip install -e '.[bench]'): {exc}"
-    return True, None
-
-
-class TorchEagerHybrid:
-    """The hybrid controller as the paper's authors ran it: eager PyTorch, one robot, one tick at a time.
-
-    Per tick: one ``torch.nn.LSTM`` forward on the ``window`` history (batch 1, no grad), then ``K`` refitted
-    by ``fit_steps`` Adam steps (fresh optimiser, warm-started from the previous ``K``) on the mean squared
-    residual of ``P ~ K A`` over the last ``history`` pairs, then ``action_steps`` Adam steps on
-    ``||target - K a||^2`` from the previous action (both at ``lr``), the blend ``w a_K + (1 - w) a_LSTM``
-    clipped to [-1, 1]. Positions are normalised as in :mod:`jaxsoft.controllers._kinematics`. The weights can be
-    copied from a jaxsoft :class:`~jaxsoft.controllers._lstm.LSTMParams` (:meth:`load_jax_params`), so the eager LSTM
-    computes exactly what the JAX one does.
-    """
-
-    def __init__(self, config, w: float = 0.1, history: int = 5, fit_steps: int = 5, action_steps: int = 5,
-                 lr: float = 0.02, pos_scale: float | None = None, threads: int | None = None):
-        import torch
-
-        self.torch = torch
-        if threads:
-            torch.set_num_threads(int(threads))
-        self.config = config
-        self.w, self.history, self.fit_steps, self.action_steps, self.lr = w, history, fit_steps, action_steps, lr
-        if pos_scale is None:
-            from ..plants._robots import WORKSPACE_HALF_SIDE_MM
-
-            pos_scale = WORKSPACE_HALF_SIDE_MM
-        self.pos_scale = pos_scale
-        self.lstm = torch.nn.LSTM(config.features, config.hidden, num_layers=config.layers, batch_first=True,
-                                  dropout=config.dropout if config.layers > 1 else 0.0)
-        self.head = torch.nn.Linear(config.hidden, config.act_dim)
-        self.lstm.eval()
-        self.head.eval()
-        self.norm = (np.zeros(config.obs_dim), np.ones(config.obs_dim), np.zeros(config.act_dim),
-                     np.ones(config.act_dim))
-
-    def load_jax_params(self, params) -> None:
-        """Copy the weights and normalisation of a jaxsoft ``LSTMParams`` (PyTorch gate order i, f, g, o)."""
-        torch = self.torch
-        p = params.variables["params"]
-        with torch.no_grad():
-            for layer in range(self.config.layers):
-                getattr(self.lstm, f"weight_ih_l{layer}").copy_(torch.tensor(np.asarray(p[f"w_in_{layer}"]).T))
-                getattr(self.lstm, f"weight_hh_l{layer}").copy_(torch.tensor(np.asarray(p[f"w_h_{layer}"]).T))
-                getattr(self.lstm, f"bias_ih_l{layer}").copy_(torch.tensor(np.asarray(p[f"b_{layer}"])))
-                getattr(self.lstm, f"bias_hh_l{layer}").zero_()
-            self.head.weight.copy_(torch.tensor(np.asarray(p["head"]["kernel"]).T))
-            self.head.bias.copy_(torch.tensor(np.asarray(p["head"]["bias"])))
-        self.norm = tuple(np.asarray(x, np.float64) for x in params.norm)
-
-    def lstm_action(self, positions: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Eq. 2: ``positions (window + 1, obs)`` ``p_{t-W+1} .. p_{t+1}``, ``actions (window, act)``."""
-        torch = self.torch
-        pm, ps, am, as_ = self.norm
-        pn = (positions - pm) / ps
-        an = (actions - am) / as_
-        x = np.concatenate([pn[1:], pn[:-1], an], axis=-1)[None].astype(np.float32)
-        with torch.no_grad():
-            out, _ = self.lstm(torch.from_numpy(x))
-            a = self.head(out[0, -1]).numpy()
-        return a * as_ + am
-
-    def reset(self, first_observation) -> None:
-        W, obs, act = self.config.window, self.config.obs_dim, self.config.act_dim
-        self.pos_hist = np.repeat(np.asarray(first_observation, np.float64)[None], W, axis=0)
-        self.act_hist = np.zeros((W, act))
-        self.K = self.torch.eye(obs, act)
-        self.kin_pos = np.zeros((0, obs))
-        self.kin_act = np.zeros((0, act))
-        self.prev_action = np.zeros(act)
-        self.t = 0
-
-    def _adam(self, x0, loss_fn, steps):
-        torch = self.torch
-        x = x0.clone().detach().requires_grad_(True)
-        opt = torch.optim.Adam([x], lr=self.lr)
-        for _ in range(steps):
-            opt.zero_grad()
-            loss = loss_fn(x)
-            loss.backward()
-            opt.step()
-        return x.detach()
-
-    def step(self, observation, target) -> np.ndarray:
-        torch = self.torch
-        obs = np.asarray(observation, np.float64)
-        self.pos_hist = np.concatenate([self.pos_hist[1:], obs[None]])
-        positions = np.concatenate([self.pos_hist, np.asarray(target, np.float64)[None]])
-        a_lstm = np.clip(self.lstm_action(positions, self.act_hist), -1.0, 1.0)
-        if self.t > 0:
-            self.kin_pos = np.concatenate([self.kin_pos, (obs / self.pos_scale)[None]])[-self.history:]
-            self.kin_act = np.concatenate([self.kin_act, self.prev_action[None]])[-self.history:]
-        if len(self.kin_pos):
-            P = torch.tensor(self.kin_pos, dtype=torch.float32)
-            A = torch.tensor(self.kin_act, dtype=torch.float32)
-            self.K = self._adam(self.K, lambda K: torch.mean(torch.sum((P - A @ K.T) ** 2, dim=1)), self.fit_steps)
-        tgt = torch.tensor(np.asarray(target) / self.pos_scale, dtype=torch.float32)
-        a0 = torch.tensor(self.prev_action, dtype=torch.float32)
-        a_k = self._adam(a0, lambda a: torch.sum((tgt - self.K @ a) ** 2), self.action_steps).numpy()
-        a = np.clip(self.w * np.clip(a_k, -1, 1) + (1 - self.w) * a_lstm, -1.0, 1.0)
-        self.act_hist = np.concatenate([self.act_hist[1:], a[None]])
-        self.prev_action = a
-        self.t += 1
-        return a
-
-
-def torch_eager_throughput(setup: ClosedLoopSetup, robots: int, ticks: int, threads: int = 1) -> dict:
-    """Baseline (b): robot-steps/s of :class:`TorchEagerHybrid` closing the loop on the same plant, one
-    robot and one tick at a time; the plant is the jitted per-robot JAX step (numpy in, numpy out). The
-    controller's share of the time is reported apart. ``threads`` torch intra-op threads: 1 by default, the
-    fastest setting for batch-1 eager work (with 2 threads on a busy 2-core machine a tick took 5x longer)."""
-    ok, reason = torch_available()
-    if not ok:
-        return {"available": False, "reason": reason}
-    import torch
-
-    ctrl = TorchEagerHybrid(setup.lstm_config, w=setup.w, threads=threads)
-    ctrl.load_jax_params(setup.ctrl_params.offline)
-    pop, keys, targets = _robots_and_targets(robots, ticks)
-    plant = setup.plant
-    plant_step = jax.jit(plant.step)
-    targets = np.asarray(targets)
-
-    def one_robot(r):
-        robot = jax.tree_util.tree_map(lambda x: x[r], pop)
-        state = plant.init(robot)
-        obs = np.asarray(plant.position(robot, state))
-        ctrl.reset(obs)
-        tick_keys = jax.random.split(keys[r], ticks)
-        ctrl_s = 0.0
-        for t in range(ticks):
-            c0 = time.perf_counter()
-            a = ctrl.step(obs, targets[t])
-            ctrl_s += time.perf_counter() - c0
-            state, o = plant_step(robot, state, jnp.asarray(a, jnp.float32), tick_keys[t])
-            obs = np.asarray(o)
-        return ctrl_s
-
-    one_robot(0)  # warm-up: compiles the plant step, first torch calls
-    t0 = time.perf_counter()
-    ctrl_s = sum(one_robot(r) for r in range(robots))
-    total = time.perf_counter() - t0
-    return {
-        "available": True,
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-        "robots": robots,
-        "ticks": ticks,
-        "robot_steps_per_s": robots * ticks / total,
-        "controller_only_steps_per_s": robots * ticks / ctrl_s,
-        "median_s": round(total, 4),
-    }
-
-
 # --- everything: ``jaxsoft bench`` ------------------------------------------------------------------
 
 
 def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ticks: int | None = None,
                    lstm_label: str = "4-10-128", log: Callable[[str], None] | None = None,
-                   plant_model: str = "memory") -> dict:
+                   plant_model: str = "memory", devices: int | None = None) -> dict:
     """The figures of ``jaxsoft bench`` as one JSON-ready dict (see docs/benchmarks.md); ``plant_model``
-    selects the four-chamber plant (``"memory"`` or ``"quasi_static"``)."""
+    selects the four-chamber plant (``"memory"`` or ``"quasi_static"``). ``devices`` (default: every local
+    device) is the number of devices the sharded closed loop also runs on, when more than one."""
     log = log or (lambda msg: None)
     batches = tuple(batches or (1, 64, 256, 1024))
     ticks = ticks or (10 if quick else 50)
@@ -533,6 +416,12 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
         r = closed_loop_throughput(setup, b, ticks, repeats=repeats)
         by_batch[str(b)] = round(r["robot_steps_per_s"], 1)
         compile_s[str(b)] = r["compile_s"]
+    devices = jax.local_device_count() if devices is None else int(devices)
+    sharded_batches = [x for x in batches if x % devices == 0] if devices > 1 else []
+    sharded = {}
+    if sharded_batches:
+        log(f"closed loop, batches {sharded_batches} split over {devices} devices")
+        sharded = sharded_throughput(devices, sharded_batches, ticks, repeats, lstm_label, plant_model)
     breakdown = {}
     for b in batches:
         log(f"tick breakdown, batch {b}")
@@ -543,10 +432,15 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
         lstm[str(b)] = lstm_throughput(setup.lstm_config, b, repeats=repeats)
     log("python loop baseline")
     py = python_loop_throughput(setup, robots=2, ticks=10 if quick else 25)
+    from ._bench_torch import torch_eager_throughput
+
     log("torch eager baseline")
     th = torch_eager_throughput(setup, robots=1 if quick else 2, ticks=10 if quick else 25)
     best_batch = max(by_batch, key=lambda k: by_batch[k])
-    best = by_batch[best_batch]
+    best_one = by_batch[best_batch]
+    best_sharded_batch = max(sharded, key=lambda k: sharded[k]) if sharded else None
+    use_sharded = best_sharded_batch is not None and sharded[best_sharded_batch] > best_one
+    best = sharded[best_sharded_batch] if use_sharded else best_one
     flops = lstm_flops_per_step(setup.lstm_config.layers, setup.lstm_config.window, setup.lstm_config.hidden)
     out = {
         "benchmark": "closed_loop_hybrid",
@@ -557,6 +451,8 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
         "repeats": repeats,
         "robot_steps_per_s": by_batch,
         "compile_s": compile_s,
+        "devices": devices,
+        "robot_steps_per_s_all_devices": sharded or None,
         "breakdown_s": breakdown,
         "breakdown_definition": "seconds per control tick of the whole batch: LSTM step, kinematics step, "
                                 "plant step (each alone, same shapes), glue = full tick minus the three",
@@ -570,7 +466,10 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
         "speedup_vs_python_loop": round(best / py["robot_steps_per_s"], 1),
         "torch_eager": {k: (round(v, 2) if isinstance(v, float) else v) for k, v in th.items()},
         "speedup_vs_torch_eager": (round(best / th["robot_steps_per_s"], 1) if th.get("available") else None),
-        "speedup_batch": int(best_batch),
+        "speedup_vs_torch_eager_one_device": (round(best_one / th["robot_steps_per_s"], 1)
+                                              if th.get("available") else None),
+        "speedup_batch": int(best_sharded_batch if use_sharded else best_batch),
+        "speedup_devices": devices if use_sharded else 1,
         "peak_rss_mb": round(peak_rss_mb(), 1),
         "total_s": round(time.perf_counter() - t_start, 1),
         **environment(),
@@ -578,3 +477,13 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
     if not th.get("available"):
         out["speedup_vs_torch_eager_reason"] = th["reason"]
     return out
+
+
+if __name__ == "__main__":  # the child process of sharded_throughput
+    import json as _json
+    import sys as _sys
+
+    _spec = _json.loads(_sys.argv[1])
+    jax.config.update("jax_num_cpu_devices", _spec["devices"])
+    print(_json.dumps(_sharded_in_process(_spec["devices"], _spec["batches"], _spec["ticks"], _spec["repeats"],
+                                          _spec["lstm_label"], _spec["plant_model"])))

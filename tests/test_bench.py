@@ -126,8 +126,13 @@ def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_pat
     flops = lstm_flops_per_step(1, 3, 8)
     assert result["lstm_flops_per_robot_step"] == flops
     for b, gflops in result["lstm_gflops"].items():
-        assert result["lstm_fraction_of_matmul_peak"][b] == pytest.approx(gflops / result["matmul_peak_gflops"],
-                                                                           abs=2e-3)
+        # the fraction is the median of the per-round ratios of the interleaved measurement
+        rounds = result["lstm_vs_matmul_rounds"][b]
+        ratios = np.asarray(rounds["lstm_gflops"]) / np.asarray(rounds["matmul_gflops"])
+        assert result["lstm_fraction_of_matmul_peak"][b] == pytest.approx(float(np.median(ratios)), abs=5e-3)
+        assert gflops == pytest.approx(float(np.median(rounds["lstm_gflops"])), rel=0.01, abs=0.01)
+    assert result["matmul_peak_gflops"] == max(result["matmul_peak"]["gflops_start"],
+                                               result["matmul_peak"]["gflops_end"])
     assert result["closed_loop_lstm_gflops"]["2"] == pytest.approx(
         result["robot_steps_per_s"]["2"] * flops / 1e9, abs=0.01)
     assert result["speedup_vs_python_loop"] == pytest.approx(  # reported to one decimal, from rounded rates

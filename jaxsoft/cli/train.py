@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--window", type=int, default=10, help="previous time steps fed to the LSTM")
     parser.add_argument("--hidden", type=int, default=128, help="hidden state size")
     parser.add_argument("--dropout", type=float, default=0.1, help="dropout between LSTM layers, in [0, 1)")
+    parser.add_argument("--streaming", action="store_true",
+                        help="the streaming LSTM: state carried from tick to tick, one cell per layer per tick (a "
+                             "tenth of the window model's cost), trained by truncated BPTT over --window ticks")
     parser.add_argument("--max-epochs", type=int, default=100, help="epoch budget")
     parser.add_argument("--patience", type=int, default=5, help="early-stopping patience in epochs")
     parser.add_argument("--batch-size", type=int, default=64, help="windows per optimiser step")
@@ -49,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
 
     check_output(args.out, folder=True)
     try:
-        config = LSTMConfig(layers=args.layers, window=args.window, hidden=args.hidden, dropout=args.dropout)
+        config = LSTMConfig(layers=args.layers, window=args.window, hidden=args.hidden, dropout=args.dropout,
+                            streaming=args.streaming)
         tc = TrainConfig(lr=args.lr, batch_size=args.batch_size, max_epochs=args.max_epochs,
                          patience=args.patience, seed=args.seed)
         ds = load_dataset(args.data, expected_robot=args.robot)

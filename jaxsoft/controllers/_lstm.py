@@ -66,6 +66,9 @@ class LSTMConfig:
         act_dim: action dimension (2).
         cell: the recurrent cell, ``"lstm"`` (Eq. 1, the paper's) or ``"gru"`` (PyTorch's GRU equations,
             the paper's future work); the same features, window, dropout, head and training for both.
+        streaming: an LSTM that carries its state from tick to tick and runs one cell per layer per tick
+            (:mod:`jaxsoft.controllers._lstm_stream`; a tenth of the window model's cost), trained with
+            truncated back-propagation through ``window`` ticks; ``False`` (default): the paper's window model.
     """
 
     layers: int = 4
@@ -75,6 +78,7 @@ class LSTMConfig:
     obs_dim: int = 2
     act_dim: int = 2
     cell: str = "lstm"
+    streaming: bool = False
 
     def __post_init__(self):
         for name in ("layers", "window", "hidden", "obs_dim", "act_dim"):
@@ -85,6 +89,10 @@ class LSTMConfig:
             raise ConfigError(f"LSTM config field 'dropout' must be in [0, 1), got {self.dropout!r}")
         if self.cell not in CELLS:
             raise ConfigError(f"LSTM config field 'cell' must be one of {CELLS}, got {self.cell!r}")
+        if not isinstance(self.streaming, (bool, np.bool_)):
+            raise ConfigError(f"LSTM config field 'streaming' must be true or false, got {self.streaming!r}")
+        if self.streaming and self.cell != "lstm":
+            raise ConfigError(f"a streaming model is an LSTM (cell 'lstm'), got cell {self.cell!r}")
 
     @property
     def features(self) -> int:
@@ -94,21 +102,25 @@ class LSTMConfig:
     @property
     def label(self) -> str:
         """Table 1's name, ``layers-window-hidden-dropout`` (e.g. ``4-10-128-0.1``); a GRU's carries the
-        prefix ``gru-`` (``gru-4-10-128-0.1``)."""
-        prefix = "" if self.cell == "lstm" else f"{self.cell}-"
+        prefix ``gru-`` (``gru-4-10-128-0.1``), a streaming LSTM's ``stream-`` (``stream-4-10-128-0.1``)."""
+        prefix = "stream-" if self.streaming else ("" if self.cell == "lstm" else f"{self.cell}-")
         return f"{prefix}{self.layers}-{self.window}-{self.hidden}-{self.dropout:g}"
 
     @classmethod
     def from_label(cls, label: str, *, default_dropout: float = 0.1, **fields) -> "LSTMConfig":
         """The configuration a Table 1 label names: ``layers-window-hidden-dropout`` (``4-10-128-0.1``) or
         ``layers-window-hidden`` (dropout ``default_dropout``, the paper's 0.1), optionally prefixed by the
-        cell (``gru-4-10-128-0.1``; no prefix: LSTM). ``fields`` sets the others (``obs_dim``, ...).
+        cell (``gru-4-10-128-0.1``; no prefix: LSTM) or by ``stream`` (the streaming LSTM). ``fields`` sets
+        the others (``obs_dim``, ...).
 
         Raises:
             ConfigError: a label of another form, or values out of range, naming the label.
         """
         parts = str(label).strip().split("-")
-        if parts and parts[0].lower() in CELLS:
+        if parts and parts[0].lower() == "stream":
+            fields = {**fields, "streaming": True}
+            parts = parts[1:]
+        elif parts and parts[0].lower() in CELLS:
             fields = {**fields, "cell": parts[0].lower()}
             parts = parts[1:]
         if len(parts) not in (3, 4):
@@ -349,7 +361,11 @@ class LSTMState(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LSTMController:
-    """The LSTM as a controller: ``step`` feeds the stored histories and the target to the network."""
+    """The LSTM as a controller: ``step`` feeds the stored histories and the target to the network.
+
+    A streaming configuration (``config.streaming``) keeps the LSTM's own state instead of the histories
+    (:class:`jaxsoft.controllers._lstm_stream.StreamState`) and runs one cell per layer per tick.
+    """
 
     config: LSTMConfig = LSTMConfig()
 
@@ -362,7 +378,12 @@ class LSTMController:
         return self.config.act_dim
 
     def init(self, params: LSTMParams, first_observation: Observation) -> LSTMState:
-        """Position history filled with ``first_observation``, action history with zeros (a rested robot)."""
+        """Position history filled with ``first_observation``, action history with zeros (a rested robot);
+        a streaming model runs ``window`` such rested ticks instead."""
+        if self.config.streaming:
+            from ._lstm_stream import stream_init
+
+            return stream_init(self.config, params, first_observation)
         obs = jnp.asarray(first_observation)
         dtype = obs.dtype if jnp.issubdtype(obs.dtype, jnp.floating) else jnp.float32
         W = self.config.window
@@ -375,6 +396,10 @@ class LSTMController:
         self, params: LSTMParams, state: LSTMState, observation: Observation, target: Observation
     ) -> tuple[LSTMState, Action]:
         """Push ``p_t``, evaluate Eq. 2 with ``p_{t+1} = target``, clip to ``[-1, 1]``, push the action."""
+        if self.config.streaming:
+            from ._lstm_stream import stream_step
+
+            return stream_step(self.config, params, state, observation, target)
         dtype = state.pos_hist.dtype
         pos_hist = push(state.pos_hist, jnp.asarray(observation, dtype))
         positions = jnp.concatenate([pos_hist, jnp.asarray(target, dtype)[None]], axis=0)
@@ -385,5 +410,7 @@ class LSTMController:
 
     def observe_action(self, state: LSTMState, applied_action: Action) -> LSTMState:
         """Replace the newest stored action by the one really applied."""
+        if self.config.streaming:
+            return state._replace(prev_action=jnp.clip(jnp.asarray(applied_action, state.prev_action.dtype), -1, 1))
         a = jnp.clip(jnp.asarray(applied_action, state.act_hist.dtype), -1.0, 1.0)
         return state._replace(act_hist=state.act_hist.at[-1].set(a))

@@ -301,6 +301,8 @@ def train_lstm_group(
     if not configs:
         raise ConfigError("configs must not be empty")
     base = dataclasses.replace(configs[0], dropout=0.0)
+    if base.streaming:
+        raise ConfigError("streaming LSTMs are trained one at a time (train_lstm)")
     for c in configs:
         if dataclasses.replace(c, dropout=0.0) != base:
             raise ConfigError(f"configs trained together must differ only in dropout: {configs[0]} vs {c}")
@@ -427,5 +429,10 @@ def train_lstm(
     *,
     progress: bool = True,
 ) -> TrainResult:
-    """Train one LSTM controller on a run (see the module docstring); returns a :class:`TrainResult`."""
+    """Train one LSTM controller on a run (see the module docstring); returns a :class:`TrainResult`.
+    A streaming configuration is trained by truncated BPTT (:mod:`jaxsoft.learn._train_stream`)."""
+    if config.streaming:
+        from ._train_stream import train_streaming_lstm
+
+        return train_streaming_lstm(config, positions, actions, train_config, progress=progress)
     return train_lstm_group([config], positions, actions, train_config, progress=progress, desc=config.label)[0]

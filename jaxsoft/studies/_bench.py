@@ -355,6 +355,47 @@ def lstm_throughput(config, batch: int, repeats: int = 5, seed: int = 0) -> dict
             **timing.as_dict()}
 
 
+def lstm_vs_matmul(config, batch: int, rounds: int = 7, seed: int = 0, n: int | None = None) -> dict:
+    """The LSTM forward's GFLOP/s at ``batch`` and its fraction of the matmul peak, measured interleaved.
+
+    The machine's speed drifts within a run (on this project's shared 2-core CPU the n = 1024 matmul ran at
+    150 to 225 GFLOP/s from one minute to the next), so a peak taken minutes apart from the LSTM can
+    flatter or wrong it. Each of ``rounds`` rounds times the matmul (best of 3) right before the LSTM
+    (median of 3); the fraction is the median over rounds of the ratio within a round."""
+    from ..controllers._lstm import init_lstm_params, lstm_action
+
+    if n is None:
+        n = 1024 if jax.default_backend() == "cpu" else 8192
+    params = init_lstm_params(config, jax.random.PRNGKey(seed))
+    kp, ka = jax.random.split(jax.random.PRNGKey(seed + 1))
+    positions = jax.random.normal(kp, (batch, config.window + 1, config.obs_dim))
+    actions = jax.random.uniform(ka, (batch, config.window, config.act_dim), minval=-1, maxval=1)
+    lstm = jax.jit(lambda p, x, a: jax.vmap(lambda xx, aa: lstm_action(config, p, xx, aa))(x, a)).lower(
+        params, positions, actions).compile()
+    ma, mb = (jax.random.normal(k, (n, n)) for k in jax.random.split(jax.random.PRNGKey(seed + 2)))
+    mm = jax.jit(lambda x, y: x @ y).lower(ma, mb).compile()
+    jax.block_until_ready((lstm(params, positions, actions), mm(ma, mb)))
+    flops = lstm_flops_per_step(config.layers, config.window, config.hidden, config.obs_dim, config.act_dim)
+
+    def times(fn, *args, k=3):
+        out = []
+        for _ in range(k):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            out.append(time.perf_counter() - t0)
+        return out
+
+    peaks, rates = [], []
+    for _ in range(rounds):
+        peaks.append(2.0 * n**3 / min(times(mm, ma, mb)) / 1e9)
+        rates.append(flops * batch / float(np.median(times(lstm, params, positions, actions))) / 1e9)
+    ratios = [r / p for r, p in zip(rates, peaks)]
+    return {"batch": batch, "gflops": float(np.median(rates)), "fraction_of_matmul_peak": float(np.median(ratios)),
+            "matmul_gflops_rounds": [float(f"{p:.4g}") for p in peaks],
+            "lstm_gflops_rounds": [float(f"{r:.4g}") for r in rates],
+            "flops_per_forward": flops, "n": n}
+
+
 def python_loop_throughput(setup: ClosedLoopSetup, robots: int, ticks: int) -> dict:
     """Baseline (a): a per-robot Python loop over the jitted closed-loop tick (controller step + plant step),
     one robot after the other, ``robots x ticks`` calls."""
@@ -409,7 +450,11 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
     t_start = time.perf_counter()
 
     log("matmul peak")
-    peak = matmul_peak_gflops(None, repeats=max(repeats, 5))
+    peak_start = matmul_peak_gflops(None, repeats=max(repeats, 10))
+    from ._bench_torch import torch_eager_throughput
+
+    log("torch eager baseline")
+    th_start = torch_eager_throughput(setup, robots=1 if quick else 2, ticks=10 if quick else 25)
     by_batch, compile_s = {}, {}
     for b in batches:
         log(f"closed loop, batch {b}")
@@ -429,13 +474,21 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
     lstm = {}
     for b in [x for x in batches if x >= 64] or batches[-1:]:
         log(f"LSTM forward, batch {b}")
-        lstm[str(b)] = lstm_throughput(setup.lstm_config, b, repeats=repeats)
+        lstm[str(b)] = lstm_vs_matmul(setup.lstm_config, b, rounds=3 if quick else 7)
+    log("matmul peak, again")
+    peak_end = matmul_peak_gflops(None, repeats=max(repeats, 10))
+    peak = max(peak_start, peak_end, key=lambda p: p["gflops"])
+    peak = {**peak, "gflops_start": round(peak_start["gflops"], 2), "gflops_end": round(peak_end["gflops"], 2)}
     log("python loop baseline")
     py = python_loop_throughput(setup, robots=2, ticks=10 if quick else 25)
-    from ._bench_torch import torch_eager_throughput
-
-    log("torch eager baseline")
-    th = torch_eager_throughput(setup, robots=1 if quick else 2, ticks=10 if quick else 25)
+    log("torch eager baseline, again")
+    th_end = torch_eager_throughput(setup, robots=1 if quick else 2, ticks=10 if quick else 25)
+    # the faster of the two measurements (start and end of the run): the speedup is then a lower bound
+    th = th_start
+    if th_end.get("available"):
+        th = max(th_start, th_end, key=lambda t: t["robot_steps_per_s"])
+        th = {**th, "robot_steps_per_s_start": th_start["robot_steps_per_s"],
+              "robot_steps_per_s_end": th_end["robot_steps_per_s"]}
     best_batch = max(by_batch, key=lambda k: by_batch[k])
     best_one = by_batch[best_batch]
     best_sharded_batch = max(sharded, key=lambda k: sharded[k]) if sharded else None
@@ -458,7 +511,9 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
                                 "plant step (each alone, same shapes), glue = full tick minus the three",
         "lstm_flops_per_robot_step": flops,
         "lstm_gflops": {k: round(v["gflops"], 2) for k, v in lstm.items()},
-        "lstm_fraction_of_matmul_peak": {k: round(v["gflops"] / peak["gflops"], 3) for k, v in lstm.items()},
+        "lstm_fraction_of_matmul_peak": {k: round(v["fraction_of_matmul_peak"], 3) for k, v in lstm.items()},
+        "lstm_vs_matmul_rounds": {k: {"matmul_gflops": v["matmul_gflops_rounds"], "lstm_gflops": v["lstm_gflops_rounds"]}
+                                  for k, v in lstm.items()},
         "closed_loop_lstm_gflops": {k: round(v * flops / 1e9, 2) for k, v in by_batch.items()},
         "matmul_peak_gflops": round(peak["gflops"], 2),
         "matmul_peak": {k: v for k, v in peak.items() if k != "gflops"},

@@ -30,7 +30,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     got = _execute(sweep, tmp_path, monkeypatch)
     ref = json.loads((sweep / "summary.json").read_text())
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
-    assert got["elastica_study"] is None  # no rod study in a sweep folder
+    assert got["elastica_study"] is None and got["streaming"] is None  # neither study in a sweep folder
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -58,11 +58,23 @@ def _fake_reproduce(out: Path) -> None:
                  "fidelity": {"per_arm": fid, "summary": {"analytic_base": {"mean": 5.0}, "analytic_midpoint": {"mean": 3.0},
                                                            "fitted": {"mean": 2.5}}}}
     (out / "stages" / "elastica_study.json").write_text(json.dumps({"stage": "elastica_study", "result": rod_study}))
+    cl = lambda base: {k: st(base + i) for i, k in enumerate(  # noqa: E731
+        ("named/lstm", "named/hybrid_w0.1", "variants/lstm", "variants/hybrid_w0.1"))}
+    models = {"window": {"label": "4-10-128-0.1", "test_error_pct": 0.74, "closed_loop_error_pct": cl(1.0),
+                         "hybrid_robot_steps_per_s": 9000.0, "throughput_batch": 256},
+              "streaming": {"label": "stream-4-10-128-0.1", "test_error_pct": 1.13, "closed_loop_error_pct": cl(3.0),
+                            "hybrid_robot_steps_per_s": 18000.0, "throughput_batch": 256}}
+    (out / "streaming.json").write_text(json.dumps({"benchmark": "window_vs_streaming_lstm", "models": models}))
 
 
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=4)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=5)
+    assert got["streaming"]["window"] == {"test_error_pct": 0.74, "hybrid_robot_steps_per_s": 9000.0,
+                                          "named/lstm": 1.0, "named/hybrid_w0.1": 2.0, "variants/lstm": 3.0,
+                                          "variants/hybrid_w0.1": 4.0}
+    assert got["streaming"]["streaming"]["named/lstm"] == 3.0
+    assert (tmp_path / "fig" / "streaming.png").stat().st_size > 5000
     assert got["kind"] == "reproduce" and got["weights"] == [0.0, 0.1, 0.5]
     assert got["elastica_study"] == {"Hybrid": 2.0, "CC": 3.5, "Adaptive": 1.5,
                                      "fidelity_mean": {"analytic_base": 5.0, "analytic_midpoint": 3.0, "fitted": 2.5}}

@@ -80,10 +80,10 @@ class ReproduceConfig:
     n_samples: int = 20000
     period_s: float = 0.3
     lstm: str = "4-10-128-0.1"
-    max_epochs: int = 8
+    max_epochs: int = 100  # to early stopping (patience 5): 19 epochs, 108 s for the 4-10-128-0.1 LSTM
     patience: int = 5
     table1_configs: tuple = ("4-10-128-0.1", "2-10-128-0.1", "4-6-128-0.1", "4-10-64-0.1", "4-10-128-0.3")
-    table1_max_epochs: int = 3
+    table1_max_epochs: int = 10
     table1_samples: int = 20000
     trials: int = 3
     n_targets: int = 400

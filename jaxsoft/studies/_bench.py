@@ -340,21 +340,6 @@ def tick_breakdown(setup: ClosedLoopSetup, batch: int, ticks: int, repeats: int 
     return {k: float(f"{v:.4g}") for k, v in per_tick.items()}
 
 
-def lstm_throughput(config, batch: int, repeats: int = 5, seed: int = 0) -> dict:
-    """Achieved GFLOP/s of the LSTM forward alone (Eq. 2 at inference) vmapped over ``batch`` histories."""
-    from ..controllers._lstm import init_lstm_params, lstm_action
-
-    params = init_lstm_params(config, jax.random.PRNGKey(seed))
-    kp, ka = jax.random.split(jax.random.PRNGKey(seed + 1))
-    positions = jax.random.normal(kp, (batch, config.window + 1, config.obs_dim))
-    actions = jax.random.uniform(ka, (batch, config.window, config.act_dim), minval=-1, maxval=1)
-    fn = lambda p, x, a: jax.vmap(lambda xx, aa: lstm_action(config, p, xx, aa))(x, a)
-    timing, _ = time_compiled(fn, params, positions, actions, repeats=repeats)
-    flops = lstm_flops_per_step(config.layers, config.window, config.hidden, config.obs_dim, config.act_dim)
-    return {"batch": batch, "gflops": flops * batch / timing.median_s / 1e9, "flops_per_forward": flops,
-            **timing.as_dict()}
-
-
 def lstm_vs_matmul(config, batch: int, rounds: int = 7, seed: int = 0, n: int | None = None) -> dict:
     """The LSTM forward's GFLOP/s at ``batch`` and its fraction of the matmul peak, measured interleaved.
 

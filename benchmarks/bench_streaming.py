@@ -33,7 +33,7 @@ def _closed_loop_errors(config, params, variants: int, targets_n: int) -> dict:
     from jaxsoft.loop._closed_loop import closed_loop_batch
     from jaxsoft.loop._metrics import step_errors_pct, summarise
     from jaxsoft.plants._pneumatic import FourChamberRobot
-    from jaxsoft.plants._robots import ROBOT_NAMES, WORKSPACE_MM, named_robots, sample_variants, stack_params
+    from jaxsoft.plants._robots import ROBOT_NAMES, WORKSPACE_MM, named_robots, sample_variants
     from jaxsoft.plants._trajectories import trajectory
 
     plant = FourChamberRobot(period_s=0.3)
@@ -44,7 +44,7 @@ def _closed_loop_errors(config, params, variants: int, targets_n: int) -> dict:
     out = {}
     for group, robots in groups.items():
         n = jax.tree_util.tree_leaves(robots)[0].shape[0]
-        runs = stack_params([jax.tree_util.tree_map(lambda x, i=i: x[i], robots) for i in range(n) for _ in (0, 1)])
+        runs = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x), 2, axis=0), robots)  # A and B per robot
         targets = np.tile(paths, (n, 1, 1))
         keys = np.asarray(jax.random.split(jax.random.PRNGKey(1), 2 * n))
         for name, (ctrl, cparams) in controllers.items():

@@ -10,7 +10,7 @@ import pytest
 from jaxsoft._errors import ConfigError
 from jaxsoft.controllers._factory import make_hybrid
 from jaxsoft.controllers._lstm import LSTMConfig, LSTMController, Normalisation, _net, init_lstm_params
-from jaxsoft.controllers._lstm_stream import StreamState, stream_cell
+from jaxsoft.controllers._lstm_stream import StreamState, rest_features, stream_cell
 from jaxsoft.learn._checkpoint import load_checkpoint, save_checkpoint
 from jaxsoft.learn._train import TrainConfig, split_bounds, train_lstm, train_lstm_group
 from jaxsoft.learn._train_stream import stream_data, stream_predict
@@ -64,7 +64,7 @@ def test_controller_replays_the_training_stream(run):
     norm = Normalisation(jnp.array([1.0, -2.0]), jnp.array([10.0, 12.0]), jnp.zeros(2), jnp.full(2, 0.5))
     params = init_lstm_params(STREAM, jax.random.PRNGKey(2))._replace(norm=norm)
     x, _ = stream_data(positions, actions, norm)
-    rest_x = jnp.asarray(stream_data(positions[:1].repeat(2, 0), np.zeros((1, 2)), norm)[0][0])
+    rest_x = rest_features(norm, jnp.asarray(positions[0], jnp.float32), 2)
     want = np.clip(np.asarray(stream_predict(STREAM, params.variables, jnp.asarray(x), rest_x)) * 0.5, -1, 1)
     ctrl = LSTMController(STREAM)
     init, step = jax.jit(ctrl.init), jax.jit(ctrl.step)

@@ -261,9 +261,7 @@ class LSTMNet(nn.Module):
                     if dropout_mask is not None:
                         below = below * dropout_mask[layer - 1, t]
                     g = jnp.concatenate([below, h[layer]]) @ stacked[layer] + weights[layer][2]
-                i, f, gg, o = jnp.split(g, 4)
-                c_new[layer] = _sigmoid(f) * c[layer] + _sigmoid(i) * jnp.tanh(gg)
-                h_new[layer] = _sigmoid(o) * jnp.tanh(c_new[layer])
+                h_new[layer], c_new[layer] = lstm_gates(g, c[layer])
             h, c = h_new, c_new
         return h[L - 1]
 
@@ -297,6 +295,14 @@ class LSTMNet(nn.Module):
 def _sigmoid(x):
     """The logistic function as ``0.5 tanh(x / 2) + 0.5``."""
     return 0.5 * jnp.tanh(0.5 * x) + 0.5
+
+
+def lstm_gates(g, c):
+    """Eq. 1 from the gate pre-activations ``g`` (``(..., 4H)``, PyTorch order ``i, f, g, o``) and the cell
+    state ``c``: returns the new ``(h, c)``. The one cell update of the window and the streaming LSTM."""
+    i, f, gg, o = jnp.split(g, 4, axis=-1)
+    c = _sigmoid(f) * c + _sigmoid(i) * jnp.tanh(gg)
+    return _sigmoid(o) * jnp.tanh(c), c
 
 
 def dropout_masks(key, rate, batch: int, config: LSTMConfig) -> Float[Array, "batch layers_1 window hidden"]:

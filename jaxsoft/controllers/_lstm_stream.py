@@ -23,11 +23,10 @@ import jax.numpy as jnp
 
 from .._types import Action, Array, Float, Observation
 
-__all__ = ["StreamState", "stream_cell", "stream_features", "stream_init", "stream_step"]
+from ._lstm import lstm_gates
 
-
-def _sigmoid(x):
-    return 0.5 * jnp.tanh(0.5 * x) + 0.5
+__all__ = ["StreamState", "rest_features", "rested_state", "stream_cell", "stream_features", "stream_init",
+           "stream_step"]
 
 
 class StreamState(NamedTuple):
@@ -43,12 +42,31 @@ class StreamState(NamedTuple):
     prev_action: Float[Array, "act"]
 
 
-def stream_features(norm, next_position, position, prev_action) -> Float[Array, "features"]:
-    """One feature row ``[p_{t+1}, p_t, a_{t-1}]`` normalised (the window model's newest row)."""
+def stream_features(norm, next_position, position, prev_action) -> Float[Array, "... features"]:
+    """Feature rows ``[p_{t+1}, p_t, a_{t-1}]`` normalised (the window model's newest row); leading axes
+    broadcast, so a whole run's rows come from ``(T, obs)`` / ``(T, act)`` arrays at once."""
     pn1 = (next_position - norm.pos_mean) / norm.pos_std
     pn = (position - norm.pos_mean) / norm.pos_std
     an = (prev_action - norm.act_mean) / norm.act_std
     return jnp.concatenate([pn1, pn, an], axis=-1)
+
+
+def rest_features(norm, position, act_dim: int) -> Float[Array, "features"]:
+    """The feature row of a robot resting at ``position`` with no action (``[p, p, 0]`` normalised)."""
+    position = jnp.asarray(position)
+    return stream_features(norm, position, position, jnp.zeros((act_dim,), position.dtype))
+
+
+def rested_state(config, params: dict, rest_x):
+    """Every layer's ``(h, c)`` (``(layers, hidden)`` each, float32) after ``config.window`` ticks on the
+    feature row ``rest_x`` from zero: the state the controller starts from and training evaluates from."""
+    zeros = jnp.zeros((config.layers, config.hidden), jnp.float32)
+
+    def rest(carry, _):
+        h, c, _ = stream_cell(params, config.layers, carry[0], carry[1], rest_x)
+        return (h, c), None
+
+    return jax.lax.scan(rest, (zeros, zeros), None, length=config.window)[0]
 
 
 def stream_cell(params: dict, layers: int, h, c, x, dropout_mask=None):
@@ -59,9 +77,7 @@ def stream_cell(params: dict, layers: int, h, c, x, dropout_mask=None):
     below = x
     for layer in range(layers):
         g = below @ params[f"w_in_{layer}"] + h[layer] @ params[f"w_h_{layer}"] + params[f"b_{layer}"]
-        i, f, gg, o = jnp.split(g, 4, axis=-1)
-        c_l = _sigmoid(f) * c[layer] + _sigmoid(i) * jnp.tanh(gg)
-        h_l = _sigmoid(o) * jnp.tanh(c_l)
+        h_l, c_l = lstm_gates(g, c[layer])
         hs.append(h_l)
         cs.append(c_l)
         below = h_l if dropout_mask is None or layer == layers - 1 else h_l * dropout_mask[layer]
@@ -74,20 +90,9 @@ def stream_init(config, params, first_observation: Observation) -> StreamState:
     window model's rested history assumes."""
     obs = jnp.asarray(first_observation)
     dtype = obs.dtype if jnp.issubdtype(obs.dtype, jnp.floating) else jnp.float32
-    obs = obs.astype(dtype)
-    zeros = jnp.zeros((config.layers, config.hidden), dtype)
-    a0 = jnp.zeros((config.act_dim,), dtype)
-    x = stream_features(params.norm, obs, obs, a0).astype(jnp.float32)
-    p = params.variables["params"]
-
-    def rest(carry, _):
-        h, c = carry
-        h, c, _ = stream_cell(p, config.layers, h, c, x)
-        return (h, c), None
-
-    (h, c), _ = jax.lax.scan(rest, (zeros.astype(jnp.float32), zeros.astype(jnp.float32)), None,
-                             length=config.window)
-    return StreamState(h=h.astype(dtype), c=c.astype(dtype), prev_action=a0)
+    rest_x = rest_features(params.norm, obs.astype(dtype), config.act_dim).astype(jnp.float32)
+    h, c = rested_state(config, params.variables["params"], rest_x)
+    return StreamState(h=h.astype(dtype), c=c.astype(dtype), prev_action=jnp.zeros((config.act_dim,), dtype))
 
 
 def stream_step(config, params, state: StreamState, observation: Observation,

@@ -30,7 +30,7 @@ import optax
 
 from .._errors import ConfigError, DatasetError
 from ..controllers._lstm import LSTMConfig, LSTMParams, compute_normalisation, init_lstm_params
-from ..controllers._lstm_stream import stream_cell
+from ..controllers._lstm_stream import rest_features, rested_state, stream_cell, stream_features
 
 __all__ = ["stream_data", "stream_predict", "train_streaming_lstm"]
 
@@ -39,25 +39,22 @@ def stream_data(positions, actions, norm) -> tuple[np.ndarray, np.ndarray]:
     """``(x (T, features), y (T, act))``: every tick's feature row and normalised action label."""
     positions = np.asarray(positions, np.float32)
     actions = np.asarray(actions, np.float32)
-    pn = (positions - np.asarray(norm.pos_mean)) / np.asarray(norm.pos_std)
-    an = (actions - np.asarray(norm.act_mean)) / np.asarray(norm.act_std)
-    prev = np.concatenate([(-np.asarray(norm.act_mean) / np.asarray(norm.act_std))[None], an[:-1]], axis=0)
-    x = np.concatenate([pn[1:], pn[:-1], prev], axis=-1)
-    return x.astype(np.float32), an.astype(np.float32)
+    prev = np.concatenate([np.zeros_like(actions[:1]), actions[:-1]], axis=0)  # a_{-1} = 0: at rest
+    x = stream_features(norm, positions[1:], positions[:-1], prev)
+    y = (actions - np.asarray(norm.act_mean)) / np.asarray(norm.act_std)
+    return np.asarray(x, np.float32), y.astype(np.float32)
 
 
 def stream_predict(config: LSTMConfig, variables, x, rest_x):
     """Normalised predictions for the feature rows ``x`` (``(T, features)``) of one run, the state carried
     from the rested state (``config.window`` ticks on the feature row ``rest_x``)."""
     p = variables["params"]
-    zeros = jnp.zeros((config.layers, config.hidden), jnp.float32)
 
     def tick(carry, xt):
         h, c, out = stream_cell(p, config.layers, carry[0], carry[1], xt)
         return (h, c), out
 
-    carry, _ = jax.lax.scan(tick, (zeros, zeros), jnp.broadcast_to(rest_x, (config.window,) + rest_x.shape))
-    return jax.lax.scan(tick, carry, x)[1]
+    return jax.lax.scan(tick, rested_state(config, p, rest_x), x)[1]
 
 
 @functools.lru_cache(maxsize=8)
@@ -133,8 +130,9 @@ def train_streaming_lstm(config: LSTMConfig, positions, actions, train_config=No
                            f"one batch ({tc.batch_size}) of training data and one validation and test sample")
     norm = compute_normalisation(positions[: W + i_val + 1], actions[: W + i_val])
     x, y = stream_data(positions, actions, norm)
-    rest_x = jnp.asarray(stream_data(positions[:1].repeat(2, 0), np.zeros((1, config.act_dim)), norm)[0][0])
+    rest_x = rest_features(norm, jnp.asarray(positions[0], jnp.float32), config.act_dim)
     x_all, train_end = jnp.asarray(x), W + i_val
+    x_to_val = x_all[: W + i_test]  # what validation needs: the run up to the end of its split
     y_val, a_val = y[W + i_val: W + i_test], actions[W + i_val: W + i_test]
     a_test = actions[W + i_test:]
     n_chunks = _chunks(x[:train_end], y[:train_end], streams, W, W - 1)[0].shape[0]
@@ -159,8 +157,8 @@ def train_streaming_lstm(config: LSTMConfig, positions, actions, train_config=No
         variables, opt_state, train_loss = epoch_fn(variables, opt_state, jax.random.fold_in(k_loop, ep),
                                                     jnp.float32(config.dropout), jnp.asarray(xc[:n_chunks]),
                                                     jnp.asarray(yc[:n_chunks]))
-        pred = np.asarray(predict(config, variables, x_all, rest_x))
-        val = float(np.mean((pred[W + i_val: W + i_test] - y_val) ** 2))
+        pred = np.asarray(predict(config, variables, x_to_val, rest_x))
+        val = float(np.mean((pred[W + i_val:] - y_val) ** 2))
         history.append({"epoch": ep, "train_loss": float(train_loss), "val_loss": val,
                         "time_s": round(time.perf_counter() - t0, 4)})
         if val < best_val:

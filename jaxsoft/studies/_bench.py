@@ -344,7 +344,7 @@ def lstm_vs_matmul(config, batch: int, rounds: int = 7, seed: int = 0, n: int | 
     """The LSTM forward's GFLOP/s at ``batch`` and its fraction of the matmul peak, measured interleaved.
 
     The machine's speed drifts within a run (on this project's shared 2-core CPU the n = 1024 matmul ran at
-    150 to 225 GFLOP/s from one minute to the next), so a peak taken minutes apart from the LSTM can
+    135 to 250 GFLOP/s from one minute to the next), so a peak taken minutes apart from the LSTM can
     flatter or wrong it. Each of ``rounds`` rounds times the matmul (best of 3) right before the LSTM
     (median of 3); the fraction is the median over rounds of the ratio within a round."""
     from ..controllers._lstm import init_lstm_params, lstm_action
@@ -357,23 +357,13 @@ def lstm_vs_matmul(config, batch: int, rounds: int = 7, seed: int = 0, n: int | 
     actions = jax.random.uniform(ka, (batch, config.window, config.act_dim), minval=-1, maxval=1)
     lstm = jax.jit(lambda p, x, a: jax.vmap(lambda xx, aa: lstm_action(config, p, xx, aa))(x, a)).lower(
         params, positions, actions).compile()
-    ma, mb = (jax.random.normal(k, (n, n)) for k in jax.random.split(jax.random.PRNGKey(seed + 2)))
-    mm = jax.jit(lambda x, y: x @ y).lower(ma, mb).compile()
-    jax.block_until_ready((lstm(params, positions, actions), mm(ma, mb)))
+    jax.block_until_ready(lstm(params, positions, actions))
     flops = lstm_flops_per_step(config.layers, config.window, config.hidden, config.obs_dim, config.act_dim)
-
-    def times(fn, *args, k=3):
-        out = []
-        for _ in range(k):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            out.append(time.perf_counter() - t0)
-        return out
 
     peaks, rates = [], []
     for _ in range(rounds):
-        peaks.append(2.0 * n**3 / min(times(mm, ma, mb)) / 1e9)
-        rates.append(flops * batch / float(np.median(times(lstm, params, positions, actions))) / 1e9)
+        peaks.append(matmul_peak_gflops(n, repeats=3)["gflops"])
+        rates.append(flops * batch / time_host(lambda: lstm(params, positions, actions), warmup=0)[0].median_s / 1e9)
     ratios = [r / p for r, p in zip(rates, peaks)]
     return {"batch": batch, "gflops": float(np.median(rates)), "fraction_of_matmul_peak": float(np.median(ratios)),
             "matmul_gflops_rounds": [float(f"{p:.4g}") for p in peaks],

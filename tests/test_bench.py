@@ -110,8 +110,12 @@ def test_torch_eager_hybrid_computes_what_the_jax_hybrid_does():
 
 
 def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_path):
+    """One bench run (a whole bench compiles a dozen closed loops: one run serves every check): the JSON
+    contract, its figures' consistency, and ``--cpu-devices 2``: the closed loop also timed with its robots
+    split over two host devices in a child process, the headline speedups from the faster configuration."""
     out = tmp_path / "bench.json"
-    rc = main(["bench", "--json", "--batches", "2", "--ticks", "3", "--lstm", "1-3-8", "--out", str(out)])
+    rc = main(["bench", "--json", "--batches", "2,4", "--ticks", "2", "--lstm", "1-3-8", "--cpu-devices", "2",
+               "--out", str(out)])
     assert rc == 0
     printed = capsys.readouterr().out.strip().splitlines()
     assert len(printed) == 1
@@ -120,11 +124,12 @@ def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_pat
     for key in ("robot_steps_per_s", "lstm_gflops", "matmul_peak_gflops", "speedup_vs_python_loop",
                 "speedup_vs_torch_eager", "peak_rss_mb", "device_kind", "compile_s"):
         assert key in result, key
-    assert set(result["robot_steps_per_s"]) == {"2"} and result["robot_steps_per_s"]["2"] > 0
+    assert set(result["robot_steps_per_s"]) == {"2", "4"} and all(v > 0 for v in result["robot_steps_per_s"].values())
     assert result["speedup_vs_python_loop"] > 0 and result["matmul_peak_gflops"] > 0
     # the schema's figures are consistent with the FLOP count and with each other
     flops = lstm_flops_per_step(1, 3, 8)
     assert result["lstm_flops_per_robot_step"] == flops
+    assert set(result["lstm_gflops"]) == {"4"}  # the LSTM alone is timed at batches >= 64, else the largest
     for b, gflops in result["lstm_gflops"].items():
         # the fraction is the median of the per-round ratios of the interleaved measurement
         rounds = result["lstm_vs_matmul_rounds"][b]
@@ -133,37 +138,29 @@ def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_pat
         assert gflops == pytest.approx(float(np.median(rounds["lstm_gflops"])), rel=0.01, abs=0.01)
     assert result["matmul_peak_gflops"] == max(result["matmul_peak"]["gflops_start"],
                                                result["matmul_peak"]["gflops_end"])
-    assert result["closed_loop_lstm_gflops"]["2"] == pytest.approx(
-        result["robot_steps_per_s"]["2"] * flops / 1e9, abs=0.01)
-    assert result["speedup_vs_python_loop"] == pytest.approx(  # reported to one decimal, from rounded rates
-        max(result["robot_steps_per_s"].values()) / result["python_loop"]["robot_steps_per_s"], rel=0.01, abs=0.051)
-    assert isinstance(result["device_kind"], str) and result["compile_s"]["2"] >= 0
-    parts = result["breakdown_s"]["2"]
-    assert set(parts) == {"lstm", "kinematics", "plant", "glue", "tick"} and all(parts[k] > 0 for k in
-                                                                                 ("lstm", "kinematics", "plant", "tick"))
-    # each part is reported to 4 significant digits: the sum holds to that rounding
-    assert parts["glue"] == pytest.approx(parts["tick"] - parts["lstm"] - parts["kinematics"] - parts["plant"],
-                                          abs=1e-3 * parts["tick"])
-    if torch_available()[0]:
-        assert result["torch_eager"]["available"] and result["speedup_vs_torch_eager"] > 0
-    else:
-        assert result["speedup_vs_torch_eager"] is None and "torch" in result["speedup_vs_torch_eager_reason"]
-
-
-def test_bench_splits_the_robots_over_cpu_host_devices_in_a_child_process(capsys):
-    """``--cpu-devices 2``: the closed loop is also timed with its robots split over two host devices (in a
-    child process), and the headline speedups use the faster of the two configurations."""
-    rc = main(["bench", "--json", "--batches", "2,4", "--ticks", "2", "--lstm", "1-3-8", "--cpu-devices", "2"])
-    assert rc == 0
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for b in ("2", "4"):
+        assert result["closed_loop_lstm_gflops"][b] == pytest.approx(
+            result["robot_steps_per_s"][b] * flops / 1e9, abs=0.01)
+        assert isinstance(result["device_kind"], str) and result["compile_s"][b] >= 0
+        parts = result["breakdown_s"][b]
+        assert set(parts) == {"lstm", "kinematics", "plant", "glue", "tick"} and all(
+            parts[k] > 0 for k in ("lstm", "kinematics", "plant", "tick"))
+        # each part is reported to 4 significant digits: the sum holds to that rounding
+        assert parts["glue"] == pytest.approx(parts["tick"] - parts["lstm"] - parts["kinematics"] - parts["plant"],
+                                              abs=1e-3 * parts["tick"])
+    # the robots split over two host devices, in a child process; this process kept its one device
     assert result["devices"] == 2 and set(result["robot_steps_per_s_all_devices"]) == {"2", "4"}
     best_one = max(result["robot_steps_per_s"].values())
     best_all = max(result["robot_steps_per_s_all_devices"].values())
     best = max(best_one, best_all)
     assert result["speedup_devices"] == (2 if best_all > best_one else 1)
-    assert result["speedup_vs_python_loop"] == pytest.approx(
+    assert result["speedup_vs_python_loop"] == pytest.approx(  # reported to one decimal, from rounded rates
         best / result["python_loop"]["robot_steps_per_s"], rel=0.01, abs=0.051)
-    assert jax.local_device_count() == 1  # this process kept JAX's single CPU device
+    assert jax.local_device_count() == 1
+    if torch_available()[0]:
+        assert result["torch_eager"]["available"] and result["speedup_vs_torch_eager"] > 0
+    else:
+        assert result["speedup_vs_torch_eager"] is None and "torch" in result["speedup_vs_torch_eager_reason"]
 
 
 @pytest.mark.parametrize("args, needle", [(["--batches", "0"], "--batches must be integers >= 1"),

@@ -34,6 +34,15 @@ def test_left_and_top_are_harder_to_reach(figures):
                                                          figures["bands"]["workspace_y_mm"]["value"]]
 
 
+@pytest.mark.slow
+def test_calibration_passes_every_band(figures):
+    """The default plant is the memory model: its hysteresis, creep and rise time are checked with the rest
+    (the same full protocol as the paper figures above, computed once for this module)."""
+    assert figures["model"] == "memory" and calibration_figures.__defaults__[0] == CalibrationSpec()
+    assert {"hysteresis_pct", "creep_pct", "rise_time_s", "workspace_x_mm", "beta_vs_alpha0_mm"} <= set(figures["bands"])
+    assert figures["ok"], {k: b for k, b in figures["bands"].items() if not b["ok"]}
+
+
 def test_cli_exit_code_follows_the_bands(capsys):
     """A short protocol (150 samples) cannot span the whole working space: the CLI says so by exit 1."""
     rc = main(["calibrate", "--json", "--samples", "150"])

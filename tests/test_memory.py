@@ -206,14 +206,6 @@ def test_sample_variants_vary_the_molds_memory_not_the_rigs():
     assert np.all(np.asarray(v.relaxed_ratio) > 0) and np.all(np.asarray(v.relaxed_ratio) < 1)
 
 
-@pytest.mark.slow
-def test_calibration_passes_every_band():
-    figures = jaxsoft.calibration_figures()
-    assert figures["model"] == "memory"
-    assert {"hysteresis_pct", "creep_pct", "rise_time_s", "workspace_x_mm", "beta_vs_alpha0_mm"} <= set(figures["bands"])
-    assert figures["ok"], {k: b for k, b in figures["bands"].items() if not b["ok"]}
-
-
 @pytest.mark.parametrize(
     "call, field",
     [

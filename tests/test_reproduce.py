@@ -5,8 +5,10 @@ import json
 import math
 import time
 
+import numpy as np
 import pytest
 
+import jaxsoft
 from jaxsoft.cli import main
 
 TABLE2_ROWS = ("alpha0-LSTM", "alpha*-LSTM", "alpha*-Hybrid", "beta*-LSTM", "beta*-Hybrid")
@@ -80,6 +82,37 @@ def test_quick_report_and_figures(quick_run):
         assert (out / png).stat().st_size > 10_000, png
         assert (out / "quasi_static" / png).stat().st_size > 10_000, png
     assert "Plant model of the detailed sections below: **quasi_static**" in (out / "quasi_static" / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_quick_sim_study_returns_finite_figures(quick_run):
+    """The quick simulation study (``run_sim_study(quick=True, seed=0)``, the stage's call), end to end:
+    finite figures, five arms, the CC identified and tuned on its grid, the figure written."""
+    out, rc, _ = quick_run
+    assert rc == 0
+    res = json.loads((out / "stages" / "sim_study.json").read_text())["result"]
+    assert res["available"] is True and res["config"]["quick"] is True
+    for name in ("Hybrid", "CC", "LSTM"):
+        assert set(res[name]) == {"mean", "std"}
+        assert math.isfinite(res[name]["mean"]) and math.isfinite(res[name]["std"])
+        assert 0.0 < res[name]["mean"] < 100.0 and res[name]["std"] > 0.0
+    assert len(res["per_arm"]) == 5
+    for row in res["per_arm"]:
+        assert {"E_pa", "nu", "Hybrid", "CC", "LSTM"} <= set(row)
+    cc = res["config"]["cc"]
+    # On the 4-link arm the fitted stiffness is the arm's static stiffness (the chain's uniform bend has
+    # the whole-body stiffness k), whatever the fitted inertia: within 2 %.
+    k_nominal = float(jaxsoft.arm_params(10e3, 0.5).bend_stiffness)
+    assert abs(cc["identified"]["K"] / k_nominal - 1.0) < 0.02
+    assert cc["identify_rmse_rad"] < cc["identify_initial_rmse_rad"]
+    assert cc["integral_gain_per_max_torque"] in cc["tuning_grid_per_max_torque"]
+    best = int(np.argmin(cc["tuning_error_pct"]))
+    assert cc["tuning_grid_per_max_torque"][best] == cc["integral_gain_per_max_torque"]
+    # the nominal arm (row 2 of the quick arms) is tracked by the CC about as well as its noise allows
+    nominal = [r for r in res["per_arm"] if r["E_pa"] == 10e3 and r["nu"] == 0.5][0]
+    assert nominal["CC"]["mean"] < 5.0
+    assert (out / "sim_study.png").stat().st_size > 10_000
+    assert res["figure"] == str(out / "sim_study.png")
 
 
 @pytest.mark.slow

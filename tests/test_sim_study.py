@@ -1,13 +1,12 @@
-"""The simulation study (hybrid vs CC on the 1-DOF arms): the quick run end to end, and the study
-controller that lets every closed loop share one compiled function."""
+"""The simulation study (hybrid vs CC on the 1-DOF arms): its trajectories and the study controller that
+lets every closed loop share one compiled function. The quick study end to end is checked on the quick
+reproduce run, which computes the same call (``tests/test_reproduce.py``)."""
 
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import jaxsoft
 from jaxsoft.controllers._cc import CCController, CCModel, cc_params
@@ -17,7 +16,6 @@ from jaxsoft.controllers._lstm import LSTMConfig, LSTMController, init_lstm_para
 from jaxsoft.studies._sim_study import (
     StudyController,
     StudyParams,
-    run_sim_study,
     test_trajectory as sim_test_trajectory,
     tuning_trajectory,
 )
@@ -63,29 +61,3 @@ def test_study_controller_applies_the_selected_controller_exactly():
         for x, y in zip(jax.tree_util.tree_leaves(s.hybrid), jax.tree_util.tree_leaves(s_h)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-7)
     assert step._cache_size() == 1
-
-
-@pytest.mark.slow
-def test_quick_study_returns_finite_figures(tmp_path):
-    res = run_sim_study(quick=True, seed=0, out_dir=tmp_path)
-    for name in ("Hybrid", "CC", "LSTM"):
-        assert set(res[name]) == {"mean", "std"}
-        assert math.isfinite(res[name]["mean"]) and math.isfinite(res[name]["std"])
-        assert 0.0 < res[name]["mean"] < 100.0 and res[name]["std"] > 0.0
-    assert len(res["per_arm"]) == 5
-    for row in res["per_arm"]:
-        assert {"E_pa", "nu", "Hybrid", "CC", "LSTM"} <= set(row)
-    cc = res["config"]["cc"]
-    # On the 4-link arm the fitted stiffness is the arm's static stiffness (the chain's uniform bend has
-    # the whole-body stiffness k), whatever the fitted inertia: within 2 %.
-    k_nominal = float(jaxsoft.arm_params(10e3, 0.5).bend_stiffness)
-    assert abs(cc["identified"]["K"] / k_nominal - 1.0) < 0.02
-    assert cc["identify_rmse_rad"] < cc["identify_initial_rmse_rad"]
-    assert cc["integral_gain_per_max_torque"] in cc["tuning_grid_per_max_torque"]
-    best = int(np.argmin(cc["tuning_error_pct"]))
-    assert cc["tuning_grid_per_max_torque"][best] == cc["integral_gain_per_max_torque"]
-    # the nominal arm (row 2 of the quick arms) is tracked by the CC about as well as its noise allows
-    nominal = [r for r in res["per_arm"] if r["E_pa"] == 10e3 and r["nu"] == 0.5][0]
-    assert nominal["CC"]["mean"] < 5.0
-    assert (tmp_path / "sim_study.png").stat().st_size > 10_000
-    assert res["figure"] == str(tmp_path / "sim_study.png")

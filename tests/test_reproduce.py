@@ -147,3 +147,26 @@ def test_interrupted_run_recomputes_only_missing_stages(quick_run, capsys):
     assert err.count("cached") == 18 and "table4: running" in err  # 19 stages (11 + 8), table4 recomputed
     new = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
     assert new == old  # same seeds, same numbers
+
+
+def test_the_cli_keeps_a_cache_the_caller_configured(tmp_path, monkeypatch):
+    """A compilation cache set before the CLI runs (this test run's, a cluster's) stays in use; the CLI's
+    own folder is only the default, ``$JAXSOFT_XLA_CACHE`` overrides both, ``--no-xla-cache`` turns it off."""
+    import jax
+
+    from jaxsoft.cli.reproduce import _use_xla_cache
+
+    before = jax.config.jax_compilation_cache_dir
+    assert before  # tests/conftest.py configures one for the run
+    monkeypatch.delenv("JAXSOFT_XLA_CACHE", raising=False)
+    try:
+        _use_xla_cache(False)
+        assert jax.config.jax_compilation_cache_dir == before
+        monkeypatch.setenv("JAXSOFT_XLA_CACHE", str(tmp_path / "xla"))
+        _use_xla_cache(False)
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "xla") and (tmp_path / "xla").is_dir()
+        _use_xla_cache(True)
+        assert jax.config.jax_enable_compilation_cache is False
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+        jax.config.update("jax_enable_compilation_cache", True)

@@ -14,29 +14,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results", help="output folder (default: results/)")
     parser.add_argument("--force", action="store_true", help="recompute every stage even when cached")
     parser.add_argument("--stages", default=None,
-                        help="comma-separated subset of stages to run (collect,train,fig5b,table1,table2,"
-                             "table3,table4,sim_study)")
+                        help="comma-separated subset of stages to run (default all: collect,train,fig5b,table1,"
+                             "table2,table3,table4,sim_study,elastica_study,controllers,adapt)")
     parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
-    parser.add_argument("--max-epochs", type=int, default=None, help="LSTM epoch budget (default 8; quick 3)")
+    parser.add_argument("--max-epochs", type=int, default=None, help="the main LSTM's epoch budget (default 100, to early stopping with patience 5; quick 3)")
     parser.add_argument("--table1-cells", default="lstm", metavar="CELLS",
                         help="Table 1's recurrent cells: lstm (the paper's five rows, the default: the full run's "
                              "time budget) or lstm,gru (the same five with a GRU as well, ten rows; about twice "
                              "the table1 stage's time)")
     parser.add_argument("--no-xla-cache", action="store_true",
-                        help="do not use the persistent XLA compilation cache (~/.cache/jaxsoft/xla)")
+                        help="do not use the persistent XLA compilation cache ($JAXSOFT_XLA_CACHE, else one already "
+                             "set by JAX_COMPILATION_CACHE_DIR, else ~/.cache/jaxsoft/xla)")
+
+
+def _use_xla_cache(off: bool) -> None:
+    """JAX's persistent compilation cache: ``$JAXSOFT_XLA_CACHE``, else one the caller configured already
+    (``JAX_COMPILATION_CACHE_DIR``: a test run's, a cluster's), else ``~/.cache/jaxsoft/xla``; ``off``
+    turns it off whichever was configured."""
+    import jax
+
+    if off:
+        jax.config.update("jax_enable_compilation_cache", False)
+        return
+    cache = os.environ.get("JAXSOFT_XLA_CACHE")
+    if not cache and jax.config.jax_compilation_cache_dir:
+        return  # the caller's cache, with the caller's settings
+    cache = cache or os.path.join(os.path.expanduser("~"), ".cache", "jaxsoft", "xla")
+    try:
+        os.makedirs(cache, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except (OSError, AttributeError):
+        pass  # an unwritable home: run without the cache
 
 
 def run(args: argparse.Namespace) -> int:
-    import jax
-
-    if not args.no_xla_cache:
-        cache = os.environ.get("JAXSOFT_XLA_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "jaxsoft", "xla"))
-        try:
-            os.makedirs(cache, exist_ok=True)
-            jax.config.update("jax_compilation_cache_dir", cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-        except (OSError, AttributeError):
-            pass
+    _use_xla_cache(args.no_xla_cache)
 
     from .._errors import JaxsoftError
     from ..studies.reproduce import STAGES, ReproduceConfig, reproduce

@@ -21,20 +21,20 @@ import tempfile
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     # set by the controller (or the only process) before the workers start, so that they inherit it
     _CACHE = tempfile.mkdtemp(prefix="jaxsoft-test-jax-cache-")
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 else:
     _CACHE = None  # the caller's cache, or the one of this run's controller: not ours to remove
 
-import jax  # noqa: E402  (after the environment: a JAX a plugin imported earlier still gets the cache)
+import jax  # after the environment: a JAX that a plugin imported earlier still gets the cache
 
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"] or None)
 jax.config.update("jax_persistent_cache_min_compile_time_secs",
-                  float(os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")))
+                  float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -136,12 +136,13 @@ def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_pat
         ratios = np.asarray(rounds["lstm_gflops"]) / np.asarray(rounds["matmul_gflops"])
         assert result["lstm_fraction_of_matmul_peak"][b] == pytest.approx(float(np.median(ratios)), abs=5e-3)
         assert gflops == pytest.approx(float(np.median(rounds["lstm_gflops"])), rel=0.01, abs=0.01)
+    assert isinstance(result["device_kind"], str)
     assert result["matmul_peak_gflops"] == max(result["matmul_peak"]["gflops_start"],
                                                result["matmul_peak"]["gflops_end"])
     for b in ("2", "4"):
         assert result["closed_loop_lstm_gflops"][b] == pytest.approx(
             result["robot_steps_per_s"][b] * flops / 1e9, abs=0.01)
-        assert isinstance(result["device_kind"], str) and result["compile_s"][b] >= 0
+        assert result["compile_s"][b] >= 0
         parts = result["breakdown_s"][b]
         assert set(parts) == {"lstm", "kinematics", "plant", "glue", "tick"} and all(
             parts[k] > 0 for k in ("lstm", "kinematics", "plant", "tick"))

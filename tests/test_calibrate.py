@@ -7,14 +7,14 @@ import json
 import pytest
 
 from jaxsoft.cli import main
-from jaxsoft.studies._calibrate import BAND, CalibrationSpec, calibration_figures
+from jaxsoft.studies._calibrate import BAND, calibration_figures
 
 PAPER = {"workspace_x_mm": 60.94, "workspace_y_mm": 60.94, "alpha_vs_alpha0_mm": 1.52, "beta_vs_alpha0_mm": 5.21}
 
 
 @pytest.fixture(scope="module")
 def figures():
-    return calibration_figures(CalibrationSpec())
+    return calibration_figures()  # the default protocol (CalibrationSpec()) on the default plant
 
 
 @pytest.mark.slow
@@ -38,7 +38,7 @@ def test_left_and_top_are_harder_to_reach(figures):
 def test_calibration_passes_every_band(figures):
     """The default plant is the memory model: its hysteresis, creep and rise time are checked with the rest
     (the same full protocol as the paper figures above, computed once for this module)."""
-    assert figures["model"] == "memory" and calibration_figures.__defaults__[0] == CalibrationSpec()
+    assert figures["model"] == "memory"
     assert {"hysteresis_pct", "creep_pct", "rise_time_s", "workspace_x_mm", "beta_vs_alpha0_mm"} <= set(figures["bands"])
     assert figures["ok"], {k: b for k, b in figures["bands"].items() if not b["ok"]}
 

@@ -109,7 +109,7 @@ def test_quick_sim_study_returns_finite_figures(quick_run):
     best = int(np.argmin(cc["tuning_error_pct"]))
     assert cc["tuning_grid_per_max_torque"][best] == cc["integral_gain_per_max_torque"]
     # the nominal arm (row 2 of the quick arms) is tracked by the CC about as well as its noise allows
-    nominal = [r for r in res["per_arm"] if r["E_pa"] == 10e3 and r["nu"] == 0.5][0]
+    nominal = next(r for r in res["per_arm"] if r["E_pa"] == 10e3 and r["nu"] == 0.5)
     assert nominal["CC"]["mean"] < 5.0
     assert (out / "sim_study.png").stat().st_size > 10_000
     assert res["figure"] == str(out / "sim_study.png")

@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated subset of stages to run (default all: collect,train,fig5b,table1,"
                              "table2,table3,table4,sim_study,elastica_study,controllers,adapt)")
     parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
-    parser.add_argument("--max-epochs", type=int, default=None, help="the main LSTM's epoch budget (default 100, to early stopping with patience 5; quick 3)")
+    parser.add_argument("--max-epochs", type=int, default=None,
+                        help="the main LSTM's epoch budget (default 100, to early stopping with patience 5; quick 3)")
     parser.add_argument("--table1-cells", default="lstm", metavar="CELLS",
                         help="Table 1's recurrent cells: lstm (the paper's five rows, the default: the full run's "
                              "time budget) or lstm,gru (the same five with a GRU as well, ten rows; about twice "
@@ -49,8 +50,6 @@ def _use_xla_cache(off: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    _use_xla_cache(args.no_xla_cache)
-
     from .._errors import JaxsoftError
     from ..studies.reproduce import STAGES, ReproduceConfig, reproduce
 
@@ -76,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         os.makedirs(args.out, exist_ok=True)
     except OSError as exc:
         raise CLIError(f"--out {args.out!r}: cannot create the folder ({exc.strerror})") from None
+    _use_xla_cache(args.no_xla_cache)  # after the checks: a refused command changes no global setting
     try:
         reproduce(args.out, config, stages=stages, force=args.force)
     except JaxsoftError as exc:

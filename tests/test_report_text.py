@@ -157,15 +157,16 @@ def test_side_by_side_lines_follow_the_figures():
 
 def test_beyond_section_and_json_from_recorded_study_outputs():
     """The report's "beyond the paper" part and results.json's ``beyond`` from the studies' recorded outputs
-    (docs/adaptive_runs, docs/controllers_measured.json); and the quick run's "not run" records."""
+    (benchmarks/results/adaptive, benchmarks/results/controllers/controllers_study.json); and the quick
+    run's "not run" records."""
     import json
     from pathlib import Path
 
     from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
 
-    docs = Path(__file__).resolve().parent.parent / "docs"
-    ad = json.loads((docs / "adaptive_runs" / "mid64_frozen_eval.json").read_text())
-    ct = json.loads((docs / "controllers_measured.json").read_text())
+    results = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+    ad = json.loads((results / "adaptive" / "mid64_frozen_eval.json").read_text())
+    ct = json.loads((results / "controllers" / "controllers_study.json").read_text())
     stages = {"controllers": {"available": True, **ct}, "adapt": {"available": True, **ad}}
     md = "\n".join(_section_beyond(stages))
     assert "# Beyond the paper" in md and "| Hybrid GRU+K |" in md and "hindsight oracle" in md
@@ -187,7 +188,8 @@ def test_beyond_controllers_joins_every_plant_models_stage():
 
     from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
 
-    ct = json.loads((Path(__file__).resolve().parent.parent / "docs" / "controllers_measured.json").read_text())
+    ct = json.loads((Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "controllers"
+                     / "controllers_study.json").read_text())
     models = ct["plant_models"]
     assert len(models) == 2
     by_model = {m: {"controllers": {"available": True, **ct, "plant_models": [m], "plants": {m: ct["plants"][m]}}}

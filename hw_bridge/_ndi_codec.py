@@ -5,8 +5,10 @@ Protocol facts (``shared/FACTS.md``, from the open ndicapi and scikit-surgeryndi
 a command is ``NAME:args`` + four uppercase hex CRC-16/ARC digits + ``\\r``; a text reply is
 text + CRC + ``\\r``; errors are ``ERRORxx``. BX replies are binary, little-endian, starting ``C4 A5``.
 
-Every parser here raises :class:`NDIProtocolError` (or a subclass) on any malformed input, whatever its
-type, and nothing else. Positions are in mm in the tracker's frame; quaternions are (q0, qx, qy, qz).
+Hex fields of replies are uppercase only, as the device sends them: a lowercase digit (a damaged byte) is
+refused like any other malformed field. Every parser here raises :class:`NDIProtocolError` (or a subclass)
+on any malformed input, whatever its type, and nothing else. Positions are in mm in the tracker's frame;
+quaternions are (q0, qx, qy, qz).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from ._ndi_frames import ToolReport, TrackingFrame
 __all__ = [
     "BX_MAGIC",
     "COMM_BAUD_CODES",
+    "HEX_DIGITS",
     "MAX_TEXT_REPLY",
     "bx_reply_length",
     "comm_args",
@@ -49,7 +52,10 @@ COMM_BAUD_CODES: dict[str, int] = {
 BX_MAGIC = b"\xc4\xa5"
 _BX_VALID, _BX_MISSING, _BX_DISABLED = 0x01, 0x02, 0x04
 _TEXT_STATES = ("MISSING", "DISABLED", "UNOCCUPIED")
-_HEX = frozenset("0123456789ABCDEFabcdef")
+# NDI replies carry uppercase hex digits only (the CRC, handles, status words, frame numbers): a lowercase
+# digit is a damaged reply, never accepted (a byte that only changed a CRC letter's case used to pass).
+HEX_DIGITS = "0123456789ABCDEF"
+_HEX = frozenset(HEX_DIGITS)
 _DIGITS = frozenset("0123456789")
 # Longest text reply accepted: PHSR/TX with many handles stays far below this.
 MAX_TEXT_REPLY = 4096
@@ -82,7 +88,8 @@ def parse_reply(raw: bytes, command: str = "") -> str:
 
     Raises:
         NDIReplyError: the device answered ``ERRORxx``.
-        NDIProtocolError: non-ASCII bytes, too short, bad CRC, or an unparseable error code.
+        NDIProtocolError: non-ASCII bytes, too short, a CRC field that is not 4 uppercase hex digits, a CRC
+            mismatch, or an unparseable error code.
     """
     if not isinstance(raw, (bytes, bytearray)):
         raise NDIProtocolError(f"reply must be bytes, got {type(raw).__name__}")
@@ -101,7 +108,7 @@ def parse_reply(raw: bytes, command: str = "") -> str:
         raise NDIProtocolError(f"reply {text!r} is too short to hold text and a 4-digit CRC")
     body, crc_text = text[:-4], text[-4:]
     if not set(crc_text) <= _HEX:
-        raise NDIProtocolError(f"reply CRC field {crc_text!r} is not 4 hex digits")
+        raise NDIProtocolError(f"reply CRC field {crc_text!r} is not 4 uppercase hex digits")
     if int(crc_text, 16) != crc16_arc(body.encode("ascii")):
         raise NDIProtocolError(
             f"reply CRC mismatch: got {crc_text}, computed {crc16_hex(body)} for {body[:40]!r}"
@@ -109,7 +116,7 @@ def parse_reply(raw: bytes, command: str = "") -> str:
     if body.startswith("ERROR"):
         code_text = body[5:]
         if len(code_text) != 2 or not set(code_text) <= _HEX:
-            raise NDIProtocolError(f"malformed error reply {body!r}: want ERROR + 2 hex digits")
+            raise NDIProtocolError(f"malformed error reply {body!r}: want ERROR + 2 uppercase hex digits")
         raise NDIReplyError(int(code_text, 16), command)
     return body
 
@@ -139,7 +146,7 @@ def comm_args(baud: int, *, data_bits: int = 8, parity: str = "N", stop_bits: in
 def _hex_field(text: str, pos: int, width: int, name: str) -> tuple[int, int]:
     field = text[pos:pos + width]
     if len(field) != width or not set(field) <= _HEX:
-        raise NDIProtocolError(f"field {name} at offset {pos}: want {width} hex digits, got {field!r}")
+        raise NDIProtocolError(f"field {name} at offset {pos}: want {width} uppercase hex digits, got {field!r}")
     return int(field, 16), pos + width
 
 

@@ -19,12 +19,9 @@ from . import _ndi_codec
 from ._errors import NDIProtocolError, NDIReplyError, NDIResetError, NDITimeoutError
 from ._ndi_codec import (
     BX_MAGIC,
-    COMM_BAUD_CODES,
     MAX_TEXT_REPLY,
     bx_reply_length,
     comm_args,
-    format_bx,
-    format_tx,
     frame_command,
     parse_bx,
     parse_phsr,
@@ -56,7 +53,7 @@ __all__ = [
     *_ndi_codec.__all__,
 ]
 
-_HEX = frozenset("0123456789ABCDEFabcdef")
+_HEX = frozenset(_ndi_codec.HEX_DIGITS)  # uppercase only, as the device sends them
 PROBE_QUIET_S = 0.02  # probe_reset waits this long for the line to go quiet before asking at 9600 baud
 
 

@@ -74,6 +74,51 @@ def test_parse_reply_accepts_vectors_and_rejects_bad_crc():
         parse_reply(b"OK\xffA896\r")
 
 
+def _framed(body: str) -> bytes:
+    return (body + crc16_hex(body) + "\r").encode()
+
+
+def test_reply_hex_digits_are_uppercase_only():
+    """NDI replies carry uppercase hex: a CRC whose letter changed case (a damaged byte) is refused, as is a
+    lowercase digit in the body behind a matching CRC."""
+    assert parse_reply(b"OKAYA896\r") == "OKAY"
+    for bad in (b"OKAYa896\r", b"RESETbE6F\r", b"RESETBe6f\r"):
+        with pytest.raises(NDIProtocolError, match="not 4 uppercase hex digits"):
+            parse_reply(bad)
+    with pytest.raises(NDIProtocolError, match="malformed error reply"):
+        parse_reply(_framed("ERROR0d"))
+    assert parse_phsr("010A031") == [(0x0A, 0x031)]
+    for text in ("010a031", "010A03f"):
+        with pytest.raises(NDIProtocolError, match="uppercase hex"):
+            parse_phsr(text)
+    good = _TX_GOOD.replace("\n0000", "\n000A")
+    assert parse_tx(good).system_status == 0x000A
+    with pytest.raises(NDIProtocolError, match="uppercase hex"):
+        parse_tx(good.replace("\n000A", "\n000a"))
+
+
+@pytest.mark.parametrize("body", ["OKAY", "RESET", "ERROR0C", "0A", "02", "010A031", "Polaris 007"])
+def test_every_single_byte_change_of_a_short_reply_is_refused(body):
+    """Exhaustive: each byte of the reply but the CR, changed to each of the 254 other values but CR (the
+    fault injector's corruption). None is accepted, not even a change of a CRC letter's case."""
+    raw = _framed(body)
+    accepted = []
+    for i in range(len(raw) - 1):
+        for value in range(256):
+            if value in (raw[i], 0x0D):
+                continue
+            damaged = raw[:i] + bytes([value]) + raw[i + 1:]
+            try:
+                parse_reply(damaged)
+            except NDIReplyError:
+                accepted.append(damaged)  # a valid ERRORxx frame: the damage went unseen
+            except NDIProtocolError:
+                continue
+            else:
+                accepted.append(damaged)
+    assert accepted == []
+
+
 def test_error_reply_carries_code():
     body = "ERROR0D"
     with pytest.raises(NDIReplyError) as info:

@@ -6,11 +6,23 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from hw_bridge import NDIProtocolError, RigConfig, RunLog, TrackingPolicy, run_rig
+from hw_bridge import (
+    NDIProtocolError,
+    NDIReplyError,
+    RigConfig,
+    RunLog,
+    TrackingPolicy,
+    ValveProtocolError,
+    run_rig,
+)
 from hw_bridge._crc import crc16_hex
-from hw_bridge.ndi import parse_reply
+from hw_bridge.ndi import ToolReport, TrackingFrame, format_bx, parse_bx, parse_reply
+from hw_bridge.valve import decode_ack, encode_ack
 from hw_bridge.virtual import FaultInjector, LinearTestPlant, VirtualRig
+from hw_bridge.virtual._faults import host_accepts
 
 
 def _text_frame(body: str) -> bytes:
@@ -37,11 +49,14 @@ def test_corrupt_on_an_empty_payload_still_changes_the_bytes():
 
 
 def _host_accepts(raw: bytes) -> bool:
-    """What NDIClient accepts as a reply: bytes up to a CR (else it times out) that pass parse_reply."""
+    """What NDIClient accepts as a reply: bytes up to a CR (else it times out) that pass parse_reply (an
+    ERRORxx reply is a valid one)."""
     if not raw.endswith(b"\r"):
         return False
     try:
         parse_reply(raw)
+    except NDIReplyError:
+        return True
     except NDIProtocolError:
         return False
     return True
@@ -55,6 +70,49 @@ def test_corrupted_and_dropped_text_frames_never_pass_the_crc():
         faults = FaultInjector(seed=seed)
         for damaged in (faults.corrupt(good), faults.drop(good), faults.drop(extra)):
             assert damaged not in (good, b"") and not _host_accepts(damaged)
+
+
+_REPLY_BODIES = st.text(alphabet=st.characters(min_codepoint=0x20, max_codepoint=0x7E), min_size=1, max_size=90)
+
+
+def _any_frame():
+    """A reply of any kind the injector damages: NDI text (any printable body, ERRORxx, RESET), BX, valve ACK."""
+    text = st.one_of(_REPLY_BODIES, st.sampled_from(["OKAY", "RESET", "ERROR0C", "0A", "RESETBEEF"])).map(_text_frame)
+    bx = st.tuples(st.integers(1, 255), st.floats(-2000, 2000), st.integers(0, 0xFFFFFFFF)).map(
+        lambda t: format_bx(TrackingFrame((ToolReport(t[0], "VALID", (1.0, 0.0, 0.0, 0.0), (t[1], 0.0, -1400.0),
+                                                      0.1, 0x31, t[2]),), 0)))
+    ack = st.tuples(st.integers(0, 255), st.integers(0, 15), st.lists(st.integers(0, 500), min_size=4,
+                                                                        max_size=4)).map(
+        lambda t: encode_ack(0x81, t[0], t[1], t[2]))
+    return st.one_of(text, bx, ack)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_any_frame(), st.integers(0, 2**32 - 1))
+def test_injected_damage_is_always_refused_by_the_host_parser(frame, seed):
+    """Property: the host's own parser accepts the clean reply and refuses every corrupted or dropped copy the
+    injector makes of it, so that injected == detected holds by construction."""
+    assert host_accepts(frame, frame)  # the check is the parser's: a clean reply passes it
+    faults = FaultInjector(seed=seed)
+    for damaged in [faults.corrupt(frame) for _ in range(20)] + [faults.drop(frame) for _ in range(5)]:
+        assert damaged != frame and not host_accepts(frame, damaged)
+        if frame.endswith(b"\r"):
+            assert not _host_accepts(damaged)  # the NDI client's view, written out here on its own
+        elif frame.startswith(b"\xc4\xa5"):
+            with pytest.raises(NDIProtocolError):
+                parse_bx(damaged)
+        else:
+            with pytest.raises(ValveProtocolError):
+                decode_ack(damaged)
+
+
+def test_a_crc_letter_changed_in_case_is_a_detected_fault():
+    """The defect once seen: a corruption that only lowercased a CRC letter passed as a valid reply."""
+    good = _text_frame("RESET")  # RESETBE6F: three CRC letters
+    for i in range(len("RESET"), len(good) - 1):
+        if chr(good[i]).isalpha():
+            lowered = good[:i] + chr(good[i]).lower().encode() + good[i + 1:]
+            assert not _host_accepts(lowered) and not host_accepts(good, lowered)
 
 
 def test_every_corruption_in_a_long_fault_run_is_detected(tmp_path):

@@ -8,9 +8,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._crc import crc16_hex
+from .._errors import NDIProtocolError, NDIReplyError, ValveProtocolError
+from .._ndi_codec import BX_MAGIC, parse_bx, parse_reply
+from ..valve import ACK_LEN, ACK_SYNC, decode_ack
 
-__all__ = ["ALL_FAULTS", "TRACKER_FAULTS", "VALVE_FAULTS", "FaultInjector"]
+__all__ = ["ALL_FAULTS", "TRACKER_FAULTS", "VALVE_FAULTS", "FaultInjector", "host_accepts"]
+
+# A corrupted reply the host would still accept is drawn again. With the host's parsers this never happens
+# (CRC-16 detects every single-byte error, and a reply's hex digits are uppercase only), so the bound only
+# turns a broken parser into an error instead of an endless loop.
+_MAX_DRAWS = 1000
 
 
 TRACKER_FAULTS = ("corrupt_crc", "drop_bytes", "late", "missing_marker", "out_of_volume")
@@ -52,25 +59,31 @@ class FaultInjector:
     def corrupt(self, payload: bytes) -> bytes:
         """Change exactly one byte to another value, so the frame's CRC no longer matches (CRC-16 detects
         every single-byte error). A text frame (ending in CR) keeps its terminator and gains no CR inside,
-        so it stays one frame; an empty payload becomes one garbage byte. The result always differs."""
-        data = bytearray(payload)
-        if not data:
+        so it stays one frame; an empty payload becomes one garbage byte. The result always differs, and the
+        host's own parser for the frame's kind (:func:`host_accepts`) always refuses it: by construction,
+        every injected corruption is a detected one."""
+        if not payload:
             return b"\x00"
-        text = len(data) > 1 and data.endswith(b"\r")
-        i = int(self.rng.integers(len(data) - 1 if text else len(data)))
-        forbidden = {data[i], 0x0D} if text else {data[i]}
-        choices = [v for v in range(256) if v not in forbidden]
-        data[i] = choices[int(self.rng.integers(len(choices)))]
-        return bytes(data)
+        text = len(payload) > 1 and payload.endswith(b"\r")
+        for _ in range(_MAX_DRAWS):
+            data = bytearray(payload)
+            i = int(self.rng.integers(len(data) - 1 if text else len(data)))
+            forbidden = {data[i], 0x0D} if text else {data[i]}
+            choices = [v for v in range(256) if v not in forbidden]
+            data[i] = choices[int(self.rng.integers(len(choices)))]
+            if not host_accepts(payload, bytes(data)):
+                return bytes(data)
+        raise RuntimeError(f"no corruption of {payload[:40]!r} that the host refuses in {_MAX_DRAWS} draws")
 
     def drop(self, payload: bytes) -> bytes:
-        """Remove 1 to 3 bytes at random positions. A text frame that would still pass its CRC afterwards
-        (a 1-in-65536 coincidence) loses more bytes, so that every drop is detectable."""
+        """Remove 1 to 3 bytes at random positions. A frame that the host would still accept afterwards
+        (:func:`host_accepts`; e.g. a text frame whose CRC matches again, a 1-in-65536 coincidence) loses
+        more bytes, so that every drop is detected."""
         data = bytearray(payload)
         while data:
             for _ in range(min(int(self.rng.integers(1, 4)), len(data))):
                 del data[int(self.rng.integers(len(data)))]
-            if not _valid_text_frame(bytes(data)):
+            if not host_accepts(payload, bytes(data)):
                 break
         return bytes(data)
 
@@ -86,12 +99,33 @@ class FaultInjector:
         return payload, delay_s
 
 
-def _valid_text_frame(data: bytes) -> bool:
-    """True when ``data`` is text + 4 hex CRC digits + CR with a matching CRC (a frame the host would accept)."""
-    if len(data) < 6 or not data.endswith(b"\r"):
-        return False
-    try:
-        text = data[:-1].decode("ascii")
-    except UnicodeDecodeError:
-        return False
-    return text[-4:] == crc16_hex(text[:-4])
+def host_accepts(original: bytes, damaged: bytes) -> bool:
+    """True when the host would take ``damaged`` for a valid reply of ``original``'s kind, judged by the very
+    parsers the clients use: an NDI text reply (ends in CR: :func:`~hw_bridge.ndi.parse_reply`, an
+    ``ERRORxx`` being a valid reply too), an NDI BX reply (starts ``C4 A5``: :func:`~hw_bridge.ndi.parse_bx`)
+    or a valve-board ACK (starts ``5A A5``, 15 bytes: :func:`~hw_bridge.valve.decode_ack`). Other payloads
+    have no frame check here (False)."""
+    original, damaged = bytes(original), bytes(damaged)
+    if len(original) > 1 and original.endswith(b"\r"):
+        if not damaged.endswith(b"\r"):
+            return False  # the client reads up to a CR: without one it times out
+        try:
+            parse_reply(damaged)
+        except NDIReplyError:
+            return True
+        except NDIProtocolError:
+            return False
+        return True
+    if original.startswith(BX_MAGIC):
+        try:
+            parse_bx(damaged)
+        except NDIProtocolError:
+            return False
+        return True
+    if original.startswith(ACK_SYNC) and len(original) == ACK_LEN:
+        try:
+            decode_ack(damaged)
+        except ValveProtocolError:
+            return False
+        return True
+    return False

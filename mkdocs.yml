@@ -107,6 +107,7 @@ nav:
       - Controllers: api/controllers.md
       - Closed loop: api/loop.md
       - Learning: api/learn.md
+      - Recordings: api/recordings.md
       - Studies: api/studies.md
       - Errors: api/errors.md
       - hw_bridge: api/hw_bridge.md

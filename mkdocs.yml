@@ -3,7 +3,7 @@ site_description: >-
   The hybrid adaptive controller for interchangeable soft robots (an offline LSTM blended with an online
   kinematics fit) as functional JAX: simulated pneumatic soft robots, sweeps, studies and the real rig.
 docs_dir: docs
-repo_name: jaxsoft
+site_dir: build/site
 strict: true
 
 theme:

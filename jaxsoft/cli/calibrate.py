@@ -39,4 +39,18 @@ def run(args) -> int:
             print(f"[{mark}] {name:22s} {b['value']:8.2f} {b['unit']:2s}  {source:12s}  band [{b['low']:.2f}, {b['high']:.2f}]")
         r = figures["reach_mm"]
         print(f"reach from rest: left {r['left']:.1f}  right {r['right']:.1f}  bottom {r['bottom']:.1f}  top {r['top']:.1f} mm")
+        fp = figures["fingerprint"]
+        a0 = {**{k: fp["alpha0"]["fir"][k] for k in ("share_lag0", "share_lags_0_3", "share_beyond", "half_lag")},
+              "cubic_residual_pct": fp["alpha0"]["cubic"]["residual_pct"],
+              "arx_one_step_pct": fp["alpha0"]["arx"]["one_step_pct"],
+              "arx_free_run_pct": fp["alpha0"]["arx"]["free_run_pct"]}
+        print("memory fingerprint: FIR shares lag 0 / lags 0-3 / >= 10 and half lag; held-out cubic-map residual "
+              "and ARX one-step, free-run errors (% of the working space)")
+        spec = figures["spec"]
+        rows = [(f"alpha0, working-space run ({spec['workspace_samples']} steps)", a0)]
+        rows += [(f"{name}, shared sequence ({spec['compare_steps']} steps)", f) for name, f in fp["named_robots"].items()]
+        for label, f in rows:
+            print(f"  {label:42s} {f['share_lag0']:.3f} / {f['share_lags_0_3']:.3f} / {f['share_beyond']:.3f}, "
+                  f"lag {f['half_lag']};  cubic {f['cubic_residual_pct']:5.2f} %;  ARX {f['arx_one_step_pct']:.2f} %, "
+                  f"{f['arx_free_run_pct']:.2f} %")
     return 0 if figures["ok"] else 1

@@ -35,10 +35,10 @@ def _text(fp: dict, names: list[str]) -> str:
     half = f"lag {fir['half_lag']}" + (f" ({fir['half_lag_s']:.2f} s)" if "half_lag_s" in fir else "")
     K = fir["lags"]
     lines = [
-        f"{', '.join(names)}: {fp['n_samples']} samples{period} in {fp['n_segments']} segment(s), "
-        f"{fp['act_dim']} actions -> {fp['obs_dim']} positions, working space side {fp['side']:.2f}",
-        f"FIR shares (tail {fir['tail']}): lag 0 {fir['share_lag0']:.3f}  lags 0-3 {fir['share_lags_0_3']:.3f}  "
-        f">= {K} {fir['share_beyond']:.3f}  half by {half}  (fit R^2 {fir['r2']:.3f})",
+        (f"{', '.join(names)}: {fp['n_samples']} samples{period} in {fp['n_segments']} segment(s), "
+        f"{fp['act_dim']} actions -> {fp['obs_dim']} positions, working space side {fp['side']:.2f}"),
+        (f"FIR shares (tail {fir['tail']}): lag 0 {fir['share_lag0']:.3f}  lags 0-3 {fir['share_lags_0_3']:.3f}  "
+        f">= {K} {fir['share_beyond']:.3f}  half by {half}  (fit R^2 {fir['r2']:.3f})"),
         "  per lag: " + " ".join(f"{s:.3f}" for s in fir["shares"]),
         f"cubic map residual (held out): {cub['residual_pct']:.2f} % of the working space",
         f"ARX {tuple(arx['orders'])} (held out): one-step {arx['one_step_pct']:.2f} %, free-run "

@@ -100,8 +100,8 @@ def _alignment_text(a: dict) -> str:
 
 def _summary(rec_path: str, result, paths) -> list[str]:
     rep = result.report
-    lines = [f"{rec_path}: {rep['n_rows']} rows, {rep['duration_s']:.1f} s -> {result.n_samples} samples at "
-             f"{result.period_s:g} s in {len(result.segments)} segment(s) ({rep['resampling']['mode']})"]
+    lines = [(f"{rec_path}: {rep['n_rows']} rows, {rep['duration_s']:.1f} s -> {result.n_samples} samples at "
+             f"{result.period_s:g} s in {len(result.segments)} segment(s) ({rep['resampling']['mode']})")]
     if rep["plane"]:
         lines.append(f"  plane of motion: {rep['plane']['out_of_plane_rms_mm']:.2f} mm rms off the plane")
     ranges = ", ".join(f"{c} [{lo:g}, {hi:g}]" for c, (lo, hi) in zip(rep["actions"]["columns"], rep["actions"]["range"]))

@@ -13,6 +13,6 @@ from ._import import read_recording as read_recording
 from ._import import write_import as write_import
 from ._plane import Plane as Plane
 from ._plane import fit_plane as fit_plane
+from ._plot import plot_fir_shares as plot_fir_shares
 from ._spec import ImportSpec as ImportSpec
 from ._spec import load_mapping as load_mapping
-from ._plot import plot_fir_shares as plot_fir_shares

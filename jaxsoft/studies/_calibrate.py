@@ -14,6 +14,7 @@ from ..plants._memory_figures import memory_figures
 from ..plants._pneumatic import FourChamberRobot
 from ..plants._robots import ROBOT_NAMES, WORKSPACE_MM, named_robots
 from ..plants._rollout import DEFAULT_MAX_DELTA, random_smooth_actions, rollout
+from ..recordings._fingerprint import fingerprint
 
 ALPHA_VS_ALPHA0_MM = 1.52
 BETA_VS_ALPHA0_MM = 5.21
@@ -44,7 +45,9 @@ def calibration_figures(spec: CalibrationSpec = CalibrationSpec(), plant: FourCh
     the reach to each side, ``alpha_vs_alpha0_mm``, ``beta_vs_alpha0_mm``, per-robot distances, alpha0's
     ``hysteresis_pct``, ``hysteresis_slow_pct``, ``creep_pct`` and ``rise_time_s``, the plant ``model``,
     and ``bands`` (value, target, low, high, unit, ok) for each checked figure. The memory figures are
-    checked only for ``model="memory"`` (the quasi-static plant has no memory by design)."""
+    checked only for ``model="memory"`` (the quasi-static plant has no memory by design); and, unchecked,
+    the memory ``fingerprint`` (``jaxsoft.fingerprint``: FIR shares per lag, cubic-map residual, ARX errors)
+    of alpha0 on the working-space run and, in short, of every named robot on the shared sequence."""
     plant = FourChamberRobot(period_s=spec.period_s) if plant is None else plant
     key = jax.random.PRNGKey(spec.seed)
     k_ws, k_ws_noise, k_cmp, k_cmp_noise = jax.random.split(key, 4)
@@ -77,6 +80,23 @@ def calibration_figures(spec: CalibrationSpec = CalibrationSpec(), plant: FourCh
         "alpha_vs_alpha0_mm": band(alpha, ALPHA_VS_ALPHA0_MM),
         "beta_vs_alpha0_mm": band(beta, BETA_VS_ALPHA0_MM),
     }
+    # the memory fingerprint (docs/real_robots.md) of alpha0 on the working-space run and of every named
+    # robot on the shared sequence: ws[t] is measured at the end of the period of ws_actions[t]
+    compact = ("share_lag0", "share_lags_0_3", "share_beyond", "half_lag")
+
+    def summary(fp):
+        return {**{k: fp["fir"][k] for k in compact}, "cubic_residual_pct": fp["cubic"]["residual_pct"],
+                "arx_one_step_pct": fp["arx"]["one_step_pct"], "arx_free_run_pct": fp["arx"]["free_run_pct"]}
+
+    ws_fp = fingerprint([(np.asarray(ws_actions)[1:], ws)], period_s=spec.period_s)
+    cmp_a = np.asarray(cmp_actions)[1:]
+    fingerprints = {
+        "alpha0": ws_fp,
+        "named_robots": {name: summary(fingerprint([(cmp_a, traj[i])], period_s=spec.period_s))
+                         for i, name in enumerate(ROBOT_NAMES)},
+        "protocol": (f"alpha0: the working-space run ({spec.workspace_samples} steps); named_robots: the shared "
+                     f"sequence ({spec.compare_steps} steps), each robot with its own noise"),
+    }
     memory = memory_figures(dataclasses.replace(plant, period_s=spec.period_s), alpha0)
     memory_bands = memory.pop("bands")
     if plant.model == "memory":
@@ -91,6 +111,7 @@ def calibration_figures(spec: CalibrationSpec = CalibrationSpec(), plant: FourCh
         "beta_vs_alpha0_mm": beta,
         "distance_to_alpha0_mm": per_robot,
         "bands": bands,
+        "fingerprint": fingerprints,
         "ok": all(b["ok"] for b in bands.values()),
         "spec": dataclasses.asdict(spec),
     }

@@ -89,3 +89,10 @@ from .studies.sweep import SweepConfig as SweepConfig
 from .studies.sweep import run_sweep as run_sweep
 
 __version__ = "0.1.0"
+from .recordings import ImportSpec as ImportSpec
+from .recordings import alignment_check as alignment_check
+from .recordings import fingerprint as fingerprint
+from .recordings import fir_shares as fir_shares
+from .recordings import import_recording as import_recording
+from .recordings import plot_fir_shares as plot_fir_shares
+from .recordings import write_import as write_import

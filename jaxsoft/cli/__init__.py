@@ -31,6 +31,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "adapt": ("jaxsoft.cli.adapt", "adaptive hybrid weight, gradients w.r.t. w, LSTM fine-tuned through the population"),
     "elastica-study": ("jaxsoft.cli.elastica_study", "the simulation study on PyElastica rods, and the PRB arm's fidelity to the rod"),
     "controllers": ("jaxsoft.cli.controllers", "every controller (LSTM, GRU, K, Jacobian, ARX, hybrids, CC) on every robot"),
+    "import": ("jaxsoft.cli.import_recording", "import a rig's recording (CSV or .npz) into jaxsoft datasets"),
+    "fingerprint": ("jaxsoft.cli.fingerprint", "the memory of a dataset: FIR shares per lag, cubic-map residual, ARX errors"),
 }
 
 

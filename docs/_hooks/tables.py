@@ -43,7 +43,7 @@ from typing import Any
 
 from mkdocs.exceptions import PluginError
 
-MARKER = re.compile(r"\{\{\s*(table|value|source)\((.*?)\)\s*\}\}", re.S)
+MARKER = re.compile(r"\{\{\s*(table|value|source)\((.*?)\)\s*\}\}", re.DOTALL)
 FENCE = re.compile(r"^\s*(```|~~~)")
 
 _cache: dict[Path, Any] = {}

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 PAGE = Path(__file__).resolve().parents[2] / "docs" / "getting-started.md"
-BLOCK = re.compile(r"<!--\s*(exec|output)\s*-->\s*\n```(\w+)\s*\n(.*?)\n```", re.S)
+BLOCK = re.compile(r"<!--\s*(exec|output)\s*-->\s*\n```(\w+)\s*\n(.*?)\n```", re.DOTALL)
 
 
 def examples(text: str) -> list[tuple[str, str | None]]:

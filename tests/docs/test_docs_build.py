@@ -25,7 +25,8 @@ def _public_names(init: Path) -> set[str]:
 
 
 def _documented(package: str) -> list[str]:
-    return re.findall(rf"^::: {package}\.(\w+)\s*$", "\n".join(p.read_text() for p in API.glob("*.md")), re.M)
+    pages = "\n".join(p.read_text() for p in API.glob("*.md"))
+    return re.findall(rf"^::: {package}\.(\w+)\s*$", pages, re.MULTILINE)
 
 
 @pytest.mark.parametrize("package", ["jaxsoft", "hw_bridge"])
@@ -84,7 +85,8 @@ def test_mkdocs_build_strict(tmp_path):
             pytest.skip(f"{module} is not installed: pip install -e '.[docs]'")
     proc = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
-        cwd=ROOT, capture_output=True, text=True, timeout=600, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
+        check=False, cwd=ROOT, capture_output=True, text=True, timeout=600,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     site = tmp_path / "site"
     assert "jaxsoft.FourChamberRobot" in (site / "api" / "plants" / "index.html").read_text()

@@ -40,7 +40,8 @@ def test_getting_started_examples_print_what_the_page_says():
     for i, (code, expected) in enumerate(examples(PAGE.read_text()), 1):
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            exec(compile(code, f"{PAGE.name}:example{i}", "exec"), namespace)  # noqa: S102 - the page's own code
+            # the page's own code, run as a reader would run it
+            exec(compile(code, f"{PAGE.name}:example{i}", "exec"), namespace)  # noqa: S102
         got = [line.rstrip() for line in buf.getvalue().strip().splitlines()]
         want = [line.rstrip() for line in (expected or "").strip().splitlines()]
         if got != want:

@@ -56,10 +56,12 @@ def test_hook_renders_tables_values_and_leaves_code_alone(tmp_path):
     hook = _hook()
     (tmp_path / "r.json").write_text(
         '{"provenance": {"command": "run it", "commit": "0123456789abcdef", "machine": "a CPU"},'
-        ' "per": {"a": {"x": {"mean": 1.234, "std": 0.5}, "n": 1024}, "b": {"x": {"mean": 2.0, "std": 0.25}, "n": 7}},'
+        ' "per": {"a": {"x": {"mean": 1.234, "std": 0.5}, "n": 1024},'
+        '         "b": {"x": {"mean": 2.0, "std": 0.25}, "n": 7}},'
         ' "by_batch": {"64": 0.0123}, "tables": {"t": {"columns": ["k", "v"], "rows": [["a", "1 | 2"]]}}}')
     page = (
-        '{{ table("r.json", each="per", columns=["robot", "x", "n"], cells=["{key}", "{row[x]:pm1}", "{row[n]:,}"]) }}\n'
+        '{{ table("r.json", each="per", columns=["robot", "x", "n"],\n'
+        '         cells=["{key}", "{row[x]:pm1}", "{row[n]:,}"]) }}\n'
         'v = {{ value("r.json", "{root[by_batch][64]:ms1} ms") }}\n'
         '{{ table("r.json", data="tables.t") }}\n'
         '```text\n{{ value("missing.json", "{root}") }}\n```\n'

@@ -19,9 +19,12 @@ from . import _ndi_codec
 from ._errors import NDIProtocolError, NDIReplyError, NDIResetError, NDITimeoutError
 from ._ndi_codec import (
     BX_MAGIC,
+    COMM_BAUD_CODES,
     MAX_TEXT_REPLY,
     bx_reply_length,
     comm_args,
+    format_bx,
+    format_tx,
     frame_command,
     parse_bx,
     parse_phsr,

@@ -77,7 +77,8 @@ _REPLY_BODIES = st.text(alphabet=st.characters(min_codepoint=0x20, max_codepoint
 
 def _any_frame():
     """A reply of any kind the injector damages: NDI text (any printable body, ERRORxx, RESET), BX, valve ACK."""
-    text = st.one_of(_REPLY_BODIES, st.sampled_from(["OKAY", "RESET", "ERROR0C", "0A", "RESETBEEF"])).map(_text_frame)
+    named = st.sampled_from(["OKAY", "RESET", "ERROR0C", "0A", "RESETBEEF"])
+    text = st.one_of(_REPLY_BODIES, named).map(_text_frame)
     bx = st.tuples(st.integers(1, 255), st.floats(-2000, 2000), st.integers(0, 0xFFFFFFFF)).map(
         lambda t: format_bx(TrackingFrame((ToolReport(t[0], "VALID", (1.0, 0.0, 0.0, 0.0), (t[1], 0.0, -1400.0),
                                                       0.1, 0x31, t[2]),), 0)))

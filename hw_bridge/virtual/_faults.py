@@ -101,19 +101,15 @@ class FaultInjector:
 
 def host_accepts(original: bytes, damaged: bytes) -> bool:
     """True when the host would take ``damaged`` for a valid reply of ``original``'s kind, judged by the very
-    parsers the clients use: an NDI text reply (ends in CR: :func:`~hw_bridge.ndi.parse_reply`, an
-    ``ERRORxx`` being a valid reply too), an NDI BX reply (starts ``C4 A5``: :func:`~hw_bridge.ndi.parse_bx`)
-    or a valve-board ACK (starts ``5A A5``, 15 bytes: :func:`~hw_bridge.valve.decode_ack`). Other payloads
-    have no frame check here (False)."""
+    parsers the clients use: a valve-board ACK (starts ``5A A5``, 15 bytes: :func:`~hw_bridge.valve.decode_ack`;
+    its CRC may end in a CR byte), an NDI BX reply (starts ``C4 A5``: :func:`~hw_bridge.ndi.parse_bx`) or an NDI
+    text reply (ends in CR: :func:`~hw_bridge.ndi.parse_reply`, an ``ERRORxx`` being a valid reply too).
+    Other payloads have no frame check here (False)."""
     original, damaged = bytes(original), bytes(damaged)
-    if len(original) > 1 and original.endswith(b"\r"):
-        if not damaged.endswith(b"\r"):
-            return False  # the client reads up to a CR: without one it times out
+    if original.startswith(ACK_SYNC) and len(original) == ACK_LEN:
         try:
-            parse_reply(damaged)
-        except NDIReplyError:
-            return True
-        except NDIProtocolError:
+            decode_ack(damaged)
+        except ValveProtocolError:
             return False
         return True
     if original.startswith(BX_MAGIC):
@@ -122,10 +118,14 @@ def host_accepts(original: bytes, damaged: bytes) -> bool:
         except NDIProtocolError:
             return False
         return True
-    if original.startswith(ACK_SYNC) and len(original) == ACK_LEN:
+    if len(original) > 1 and original.endswith(b"\r"):
+        if not damaged.endswith(b"\r"):
+            return False  # the client reads up to a CR: without one it times out
         try:
-            decode_ack(damaged)
-        except ValveProtocolError:
+            parse_reply(damaged)
+        except NDIReplyError:
+            return True
+        except NDIProtocolError:
             return False
         return True
     return False

@@ -7,13 +7,19 @@ shutdown path (a second Ctrl-C used to skip the vent and the log's finalisation)
 (a KeyboardInterrupt raised inside a garbage-collector callback is swallowed). Repeated signals are
 recorded and change nothing: the shutdown (vent, log) always runs to its end. SIGKILL still ends the
 process at once; the valve board's firmware watchdog then vents within 3 control periods.
+
+Signals that came while the ``jaxsoft`` command was still loading (recorded by :mod:`jaxsoft._early_signals`,
+whose handler is in place until this one replaces it) are taken over on entry: ``requested`` is then already
+True, so a Ctrl-C pressed before the imports were done stops the run before it opens any port.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
+import time
 from typing import Self
 
 __all__ = ["STOP_SIGNALS", "RunInterrupted", "StopSignals"]
@@ -42,18 +48,27 @@ class StopSignals:
             kill, nor change the exit status. Without a stop signal the previous handlers come back.
 
     Attributes:
-        received: the signal numbers received, in order.
+        received: the signal numbers received, in order (first those taken over from the loading window).
+        received_unix_s: when each arrived (``time.time()``).
     """
 
     def __init__(self, *, ignore_after_stop: bool = False) -> None:
         self.received: list[int] = []
+        self.received_unix_s: list[float] = []
         self.ignore_after_stop = ignore_after_stop
+        self.announce_repeats = True  # False once the command has reported its end: no note after that
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> Self:
         if threading.current_thread() is threading.main_thread():
             for sig in STOP_SIGNALS:
                 self._previous[sig] = signal.signal(sig, self._handle)
+            # Our handlers are in place first, then what the loading window recorded is read: a signal
+            # arrives either before the swap (recorded there, taken over here) or after it (ours).
+            early = sys.modules.get("jaxsoft._early_signals")  # only loaded (and installed) by the command
+            if early is not None and any(early.is_recorder(h) for h in self._previous.values()):
+                self.received[:0] = early.received()
+                self.received_unix_s[:0] = early.received_times_unix_s()
         return self
 
     def __exit__(self, *exc_info) -> None:
@@ -63,7 +78,8 @@ class StopSignals:
 
     def _handle(self, signum: int, frame) -> None:
         self.received.append(signum)
-        if len(self.received) > 1:  # os.write: safe even while the interrupted code is printing
+        self.received_unix_s.append(time.time())
+        if len(self.received) > 1 and self.announce_repeats:  # os.write: safe even while code is printing
             try:
                 os.write(2, f"{signal.Signals(signum).name} again: still venting and closing the log, "
                             f"please wait\n".encode())

@@ -17,17 +17,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 
 from jaxsoft import CLIError, JaxsoftError
+from jaxsoft.cli import check_output
 
 from ._signals import StopSignals
 from .session import CONTROLLERS, DEFAULT_FAULT_KINDS, SessionConfig, run_session
 
-__all__ = ["HELP", "add_arguments", "run"]
+__all__ = ["HELP", "OWNS_STOP_SIGNALS", "add_arguments", "run"]
 
 HELP = "run the controller on the real rig or the virtual rig"
+
+#: ``run`` installs its own stop-signal handlers (:class:`StopSignals`), which take over a Ctrl-C / SIGTERM /
+#: SIGHUP recorded while the command was loading: the dispatcher leaves the recording in place until then.
+OWNS_STOP_SIGNALS = True
 
 _ALL_KINDS = tuple(sorted(set(DEFAULT_FAULT_KINDS) | {"reset"}))
 
@@ -129,18 +135,31 @@ def _config(args: argparse.Namespace) -> SessionConfig:
     )
 
 
+def _check_log_location(log_dir: str | None) -> None:
+    """Refuse, before any work, a log folder that cannot be created or written (one line, exit 2); the
+    default one (``results/rig/<UTC time>``) is checked under the current folder."""
+    check_output(os.path.join("results", "rig") if log_dir is None else log_dir, "--log", folder=True)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the session; print its JSON summary. Exit 0 completed, 3 safety stop, 2 user error, and
     128 + the signal number after a stop signal (130 SIGINT, 143 SIGTERM, 129 SIGHUP), always vented and
     logged first."""
-    cfg = _config(args)
-    # Held until the summary is printed; after a stop signal, repeated ones are ignored while the process
-    # exits: they can neither cut the output short nor turn a vented, logged stop into a kill.
+    # Installed first, before any flag is checked or any port touched; held until the summary is printed.
+    # After a stop signal, repeated ones are ignored while the process exits: they can neither cut the
+    # output short nor turn a vented, logged stop into a kill.
     with StopSignals(ignore_after_stop=True) as stop:
+        if stop.requested:  # a Ctrl-C / SIGTERM while jaxsoft was loading: no run at all
+            print(f"jaxsoft rig: interrupted by {stop.signal_name} before the run started; no device was "
+                  f"opened and nothing was logged", file=sys.stderr, flush=True)
+            return 128 + stop.received[0]
+        cfg = _config(args)
+        _check_log_location(args.log_dir)
         try:
             summary = run_session(cfg, stop=stop)
         except (ValueError, JaxsoftError, OSError) as exc:  # JaxsoftError covers HardwareError too
             raise CLIError(str(exc)) from None
+        stop.announce_repeats = False  # the shutdown is over: the reason below is the last line
         print(json.dumps(summary, indent=2), flush=True)
         if summary["status"] == "interrupted":
             print(f"jaxsoft rig: {summary['reason']}", file=sys.stderr, flush=True)

@@ -91,6 +91,7 @@ class _Loop:
     status: str = "completed"
     reason: str = ""
     signal: str | None = None
+    signal_unix_s: float | None = None  # when the stop signal arrived (time.time())
 
     def finish_record(self, log: RunLog | None, on_tick: Callable[[dict], None] | None) -> None:
         """Count the tick's faults, log it and pass it to ``on_tick``; no-op when no tick is in flight."""
@@ -134,6 +135,7 @@ def _start_tick(clock, loop: _Loop, tick: int, stop: StopSignals) -> float:
     loop.record = {"tick": tick, "t_s": t_start, "lateness_s": late, "faults": []}
     if stop.requested:
         loop.signal = stop.signal_name
+        loop.signal_unix_s = stop.received_unix_s[0] if getattr(stop, "received_unix_s", None) else None
         raise _Stop("interrupted", f"interrupted by {stop.signal_name} at tick {tick}; vented")
     return t_sched
 
@@ -355,7 +357,7 @@ def _shut_down(tracker: NDIClient, valves: ValveBoardClient, loop: _Loop, log: R
         log.close({"status": loop.status, "reason": loop.reason, "ticks": loop.ticks_run, "records": log.records,
                    "faults": loop.faults, "faults_handled": loop.handled, "final_valve_mbar": final_mbar,
                    "vented": vented, "deadline_misses": loop.misses, "schedule_reanchors": loop.reanchors,
-                   "signal": loop.signal})
+                   "signal": loop.signal, "signal_unix_s": loop.signal_unix_s})
         result.records = log.records
     return result
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -202,11 +203,15 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
     if stop is None:
         with StopSignals() as own:
             return run_session(cfg, plant=plant, params=params, host=host, on_tick=on_tick, stop=own)
+    if stop.requested:  # e.g. a Ctrl-C while the command was loading: no run at all
+        return _not_started(stop, "before the run started")
     rig_config = _check_config(cfg, plant)
     if cfg.log_dir:
         check_log_dir(cfg.log_dir)  # before anything is built: one folder, one run
     # the policy first: a bad checkpoint or trajectory fails before any device is touched
     policy, host, desc = _build_policy(cfg, host)
+    if stop.requested:
+        return _not_started(stop, "while the controller was built, before any device was opened")
     timeouts = timeouts_for(rig_config.period_s)
     log_dir = cfg.log_dir or new_log_dir(os.path.join("results", "rig"),
                                          datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ"))
@@ -224,7 +229,7 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
             calibration = _start_up(cfg, plant, params, host, desc, rig_config, timeouts, log, devices, stop)
         except RunInterrupted as exc:
             result = _end_before_first_tick(devices, log, "interrupted", f"{exc}, before the first tick; vented",
-                                            exc.signal_name)
+                                            exc.signal_name, stop)
             return summarise(result, rig=devices.rig, host=host, period_s=rig_config.period_s)
         except BaseException as exc:
             _end_before_first_tick(devices, log, "error", f"{type(exc).__name__} during start-up: {exc}; vented")
@@ -232,6 +237,16 @@ def run_session(cfg: SessionConfig, *, plant=None, params=None, host=None,
         return _run_loop(cfg, policy, host, rig_config, calibration, log, devices, on_tick, stop)
     finally:
         devices.close_ports()
+
+
+def _not_started(stop: StopSignals, when: str) -> dict:
+    """The summary of a run that a stop signal ended before it opened its log or any device: nothing to
+    vent, nothing logged."""
+    reason = f"interrupted by {stop.signal_name} {when}; no device was opened and nothing was logged"
+    result = RigResult("interrupted", reason, 0, 0, {}, 0, None, False, None, signal=stop.signal_name)
+    summary = summarise(result)
+    summary["devices_opened"] = False
+    return summary
 
 
 def _read_roms(cfg: SessionConfig) -> list[bytes]:
@@ -301,6 +316,17 @@ class _Devices:
     valves: Any = None
     clock: Any = None
     ports: list = dataclasses.field(default_factory=list)  # real serial ports, closed at the end
+    opened_unix_s: float | None = None  # when the first port was opened (virtual rig: first byte sent)
+
+    def check_before_opening(self, stop: StopSignals, where: str) -> None:
+        """Check for a stop request right before a port is opened, and note when the first one is.
+
+        Raises:
+            RunInterrupted: a stop signal has arrived; the port stays closed.
+        """
+        stop.check(where)
+        if self.opened_unix_s is None:
+            self.opened_unix_s = time.time()
 
     def close_ports(self) -> None:
         for port in self.ports:
@@ -319,8 +345,9 @@ class _Devices:
 
 
 def _open_virtual(cfg: SessionConfig, plant, params, period_s: float, tracker_timeout: float,
-                  valve_timeout: float, devices: _Devices) -> None:
-    """Build the virtual rig (its plant step compiles here) and connect its clients."""
+                  valve_timeout: float, devices: _Devices, stop: StopSignals) -> None:
+    """Build the virtual rig (its plant step compiles here) and, unless a stop signal came meanwhile,
+    connect its clients."""
     from .virtual import VirtualRig
 
     if plant is None:
@@ -328,12 +355,14 @@ def _open_virtual(cfg: SessionConfig, plant, params, period_s: float, tracker_ti
     devices.clock = RealClock() if cfg.realtime else VirtualClock()
     devices.rig = VirtualRig(plant, params, seed=cfg.seed, clock=devices.clock, fault_rate=cfg.fault_rate,
                              fault_kinds=cfg.fault_kinds, late_s=max(0.5, 3 * tracker_timeout), unplug=cfg.unplug)
+    devices.check_before_opening(stop, "during start-up")
     devices.tracker, devices.valves = devices.rig.connect(tracker_timeout_s=tracker_timeout,
                                                           valve_timeout_s=valve_timeout)
 
 
-def _open_serial(cfg: SessionConfig, tracker_timeout: float, valve_timeout: float, devices: _Devices) -> None:
-    """Open the real devices and start tracking."""
+def _open_serial(cfg: SessionConfig, tracker_timeout: float, valve_timeout: float, devices: _Devices,
+                 stop: StopSignals) -> None:
+    """Open the real devices and start tracking; a stop signal is checked before each port is opened."""
     import serial
 
     from .ndi import NDIClient
@@ -342,9 +371,11 @@ def _open_serial(cfg: SessionConfig, tracker_timeout: float, valve_timeout: floa
     roms = _read_roms(cfg)
     # The valve board first: opening its port resets the Arduino, which vents at boot.
     devices.clock = RealClock()
+    devices.check_before_opening(stop, "during start-up")
     valve_serial = serial.Serial(cfg.valve_port, 115200, timeout=valve_timeout)
     devices.ports.append(valve_serial)
     devices.valves = ValveBoardClient(valve_serial, timeout_s=valve_timeout)
+    devices.check_before_opening(stop, "during start-up (valve board open)")
     tracker_serial = serial.Serial(cfg.tracker_port, 9600, timeout=tracker_timeout)
     devices.ports.append(tracker_serial)
     tracker = NDIClient(tracker_serial, timeout_s=tracker_timeout)
@@ -392,9 +423,9 @@ def _open_and_calibrate(cfg: SessionConfig, plant, params, period_s: float, time
     """
     tracker_timeout, valve_timeout = timeouts
     if cfg.virtual:
-        _open_virtual(cfg, plant, params, period_s, tracker_timeout, valve_timeout, devices)
+        _open_virtual(cfg, plant, params, period_s, tracker_timeout, valve_timeout, devices, stop)
     else:
-        _open_serial(cfg, tracker_timeout, valve_timeout, devices)
+        _open_serial(cfg, tracker_timeout, valve_timeout, devices, stop)
     stop.check("during start-up (devices open)")
     calibration = _calibrate(cfg, devices, calibration_path, period_s, stop)
     stop.check("during start-up (calibrated)")
@@ -419,20 +450,29 @@ def _start_up(cfg: SessionConfig, plant, params, host, desc: dict, rig_config: R
     if host is not None:
         desc["compile_s"] = _warm_up(host)
     stop.check("during start-up (controller compiled)")
-    log.metadata.update(policy=desc, calibration=calibration.to_dict(), calibration_source=cal_source)
+    log.metadata.update(policy=desc, calibration=calibration.to_dict(), calibration_source=cal_source,
+                        devices_opened_unix_s=devices.opened_unix_s)
     log.write_metadata()
     return calibration
 
 
 def _end_before_first_tick(devices: _Devices, log: RunLog, status: str, reason: str,
-                           signal_name: str | None = None) -> RigResult:
-    """Vent what start-up opened, stop the tracker and close the log: a run that ends before its first tick."""
-    vented, final_mbar, vent_error = devices.vent_and_stop_tracking()
-    if not vented:
-        reason = reason.replace("; vented", "") + f"; not vented ({vent_error})"
+                           signal_name: str | None = None, stop: StopSignals | None = None) -> RigResult:
+    """Vent what start-up opened, stop the tracker and close the log: a run that ends before its first tick.
+    When no device was opened yet (a stop before the first port), there is nothing to vent: the reason says
+    so and ``vented`` is False."""
+    if devices.opened_unix_s is None and devices.valves is None:
+        vented, final_mbar = False, None
+        reason = reason.replace("; vented", "") + "; no device was opened"
+    else:
+        vented, final_mbar, vent_error = devices.vent_and_stop_tracking()
+        if not vented:
+            reason = reason.replace("; vented", "") + f"; not vented ({vent_error})"
     log.close({"status": status, "reason": reason, "ticks": 0, "records": 0, "faults": {}, "faults_handled": 0,
                "final_valve_mbar": final_mbar, "vented": vented, "deadline_misses": 0, "schedule_reanchors": 0,
-               "signal": signal_name})
+               "signal": signal_name, "devices_opened": devices.opened_unix_s is not None,
+               "devices_opened_unix_s": devices.opened_unix_s,
+               "signal_unix_s": stop.received_unix_s[0] if stop is not None and stop.received_unix_s else None})
     return RigResult(status, reason, 0, 0, {}, 0, final_mbar, vented, log.directory, signal=signal_name)
 
 

@@ -115,15 +115,18 @@ def test_signals_vent_log_every_tick_and_complete_the_metadata(tmp_path, signals
 
 def test_signal_during_the_start_up_compile_is_clean(tmp_path):
     """The signal lands while JAX traces and compiles the virtual rig's plant step: the compile finishes,
-    the run stops before its first tick, vented, with a complete log (no exception inside the compile)."""
+    the run stops before its first tick with a complete log (no exception inside the compile), and the
+    devices' ports are never opened (nothing to vent: the board was never driven)."""
     proc, log = _start(tmp_path, env_extra={"SIGNAL_IN_TRACE": "1"})
     rc, summary, err = _finish(proc)
     assert rc == 130 and "Traceback" not in err
     meta, records = read_log(log)
     assert meta["status"] == summary["status"] == "interrupted" and meta["signal"] == "SIGINT"
-    assert "before the first tick" in meta["reason"] and meta["vented"] is True
+    assert meta["reason"] == "interrupted by SIGINT during start-up, before the first tick; no device was opened"
+    assert meta["devices_opened"] is False and meta["devices_opened_unix_s"] is None and meta["vented"] is False
+    assert meta["signal_unix_s"] >= meta["started_unix_s"]
     assert meta["ticks"] == meta["records"] == len(records) == 0
-    assert summary["final_valve_state"]["vented"]
+    assert summary["final_valve_state"]["vented"] and summary["final_valve_state"]["applied_mbar"] == [0] * 4
     assert err.strip().splitlines() == [f"jaxsoft rig: {meta['reason']}"]
 
 

@@ -9,9 +9,17 @@ broken subcommand cannot break the others.
 
 from __future__ import annotations
 
+# First, before anything heavy: when this process is the jaxsoft command, a Ctrl-C / SIGTERM / SIGHUP from
+# here until the command starts is recorded, not raised (see jaxsoft._early_signals). jaxsoft/__init__.py
+# imports this module before JAX, so this covers ``import jaxsoft`` too.
+from .. import _early_signals
+
+_early_signals.install_if_command()
+
 import argparse
 import importlib
 import importlib.util
+import signal
 import sys
 from importlib.metadata import entry_points
 
@@ -76,33 +84,54 @@ def plugin_subcommands() -> dict[str, tuple[str, str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    commands = {**SUBCOMMANDS, **plugin_subcommands()}
-    # Build only the requested subcommand's arguments, to keep start-up fast.
-    parser = argparse.ArgumentParser(prog="jaxsoft", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (module_name, help_text) in commands.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        p.set_defaults(_module=module_name)
-        if argv and argv[0] == name:
-            if not _available(module_name):
-                parser.error(f"subcommand '{name}' is not available in this installation")
-            importlib.import_module(module_name).add_arguments(p)
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
-    module = importlib.import_module(args._module)
-    from .._errors import JaxsoftError
-
+    """Run one subcommand; return its exit status (2 for a user error, 128 + the signal number when a stop
+    signal arrived before the subcommand started, 130 after a Ctrl-C)."""
+    # Until the subcommand runs, stop signals are only recorded (a no-op when the command's import already
+    # did this); a subcommand module with OWNS_STOP_SIGNALS = True takes them over with its own handlers.
+    recording = _early_signals.install()
+    stopped = False
     try:
-        return int(module.run(args) or 0)
-    except (CLIError, JaxsoftError) as exc:
-        print(f"jaxsoft {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"jaxsoft {args.command}: interrupted", file=sys.stderr)
-        return 130
+        argv = sys.argv[1:] if argv is None else argv
+        commands = {**SUBCOMMANDS, **plugin_subcommands()}
+        # Build only the requested subcommand's arguments, to keep start-up fast.
+        parser = argparse.ArgumentParser(prog="jaxsoft", description=__doc__.splitlines()[0])
+        sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+        for name, (module_name, help_text) in commands.items():
+            p = sub.add_parser(name, help=help_text, description=help_text)
+            p.set_defaults(_module=module_name)
+            if argv and argv[0] == name:
+                if not _available(module_name):
+                    parser.error(f"subcommand '{name}' is not available in this installation")
+                importlib.import_module(module_name).add_arguments(p)
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        module = importlib.import_module(args._module)
+        from .._errors import JaxsoftError
+
+        if recording and not getattr(module, "OWNS_STOP_SIGNALS", False):
+            _early_signals.release()  # from here on a Ctrl-C is a KeyboardInterrupt again (caught below)
+        if recording and _early_signals.requested():  # the loading is done: honour a stop that came during it
+            stopped = True
+            name = _early_signals.signal_name()
+            print(f"jaxsoft {args.command}: interrupted by {name} while loading, before the command started; "
+                  f"nothing was run", file=sys.stderr, flush=True)
+            return 128 + signal.Signals[name].value
+        try:
+            return int(module.run(args) or 0)
+        except (CLIError, JaxsoftError) as exc:
+            print(f"jaxsoft {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            stopped = True
+            print(f"jaxsoft {args.command}: interrupted", file=sys.stderr)
+            return 130
+    finally:
+        if recording:  # handlers the subcommand set itself (e.g. ignoring signals after a stop) stay
+            _early_signals.release()
+            if stopped and _early_signals.is_command():  # the process is ending: no traceback on exit
+                _early_signals.ignore_stop_signals()
 
 
 if __name__ == "__main__":

@@ -70,16 +70,17 @@ def check_writable(path: str | os.PathLike, what: str = "--out", *, folder: bool
     if not folder and path.is_dir():
         raise IsADirectoryError(f"{what} {path} is a folder; give a file name")
     if folder and path.exists() and not path.is_dir():
-        raise NotADirectoryError(f"{what} {path} is a file, not a folder")
+        raise NotADirectoryError(f"{what} {path} is a file, not a folder; give a new or existing folder")
     probe_dir = path if folder and path.is_dir() else path.parent
     while not probe_dir.exists() and probe_dir.parent != probe_dir:
         probe_dir = probe_dir.parent
     if not probe_dir.is_dir():
-        raise NotADirectoryError(f"{what} {path}: {probe_dir} is a file, not a folder")
+        raise NotADirectoryError(f"{what} {path}: {probe_dir} is a file, not a folder; give a path in a folder")
     try:
         fd, tmp = tempfile.mkstemp(prefix=".jaxsoft-write-check.", dir=probe_dir)
     except OSError as exc:
-        raise type(exc)(exc.errno, f"{what} {path}: cannot write in {probe_dir} ({exc.strerror})") from None
+        raise type(exc)(exc.errno, f"{what} {path}: cannot write in {probe_dir} ({exc.strerror}); give a path "
+                                   f"in a writable folder") from None
     os.close(fd)
     os.unlink(tmp)
     return path

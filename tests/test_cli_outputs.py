@@ -18,39 +18,106 @@ def a_file(tmp_path):
     return f
 
 
-def _unwritable_cases(tmp_path, a_file):
-    cases = [str(a_file / "m"), str(a_file / "x.npz")]  # a path under a regular file
+def _unwritable_cases(tmp_path, a_file, npz_only=False):
+    cases = [str(a_file / "x.npz"), str(a_file / "deeper" / "x.npz")]  # a path under a regular file
     if os.path.isdir("/proc"):
         cases.append("/proc/x.npz")  # a pseudo file system that refuses new files, even to root
+    if not npz_only:
+        cases += [str(a_file / "m")] + (["/proc/x"] if os.path.isdir("/proc") else [])
     return cases
 
 
 def test_check_writable_probes_and_leaves_nothing(tmp_path, a_file):
     assert check_writable(tmp_path / "new" / "deeper" / "out.npz") == tmp_path / "new" / "deeper" / "out.npz"
     assert not (tmp_path / "new").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["plain_file"]
-    with pytest.raises(NotADirectoryError, match="plain_file is a file"):
+    with pytest.raises(NotADirectoryError, match="plain_file is a file, not a folder; give a path in a folder"):
         check_writable(a_file / "out.npz", "--out")
-    with pytest.raises(IsADirectoryError, match="is a folder"):
+    with pytest.raises(IsADirectoryError, match="is a folder; give a file name"):
         check_writable(tmp_path, "--out")
-    with pytest.raises(NotADirectoryError, match="is a file, not a folder"):
+    with pytest.raises(NotADirectoryError, match="is a file, not a folder; give a new or existing folder"):
         check_writable(a_file, "--out", folder=True)
+    if os.path.isdir("/proc"):
+        with pytest.raises(OSError, match=r"--log /proc/x: cannot write in /proc \(.*\); give a path in a "
+                                          r"writable folder$"):
+            check_writable("/proc/x", "--log", folder=True)
 
 
-@pytest.mark.parametrize("command", [
-    ["collect", "--robot", "alpha0", "--samples", "50", "--out", "{}"],
-    ["train", "--data", "{data}", "--out", "{}"],
-    ["table1", "--data", "{data}", "--out", "{}"],
-    ["bench", "--batches", "1", "--ticks", "2", "--lstm", "1-2-4", "--out", "{}"],
-])
-def test_unwritable_out_is_refused_before_the_work(tmp_path, a_file, capsys, command):
+# Every flag of every subcommand that names where the command writes, with the least arguments that reach
+# the command's output check ("{}": the output path; "{data}": a file that is never read, because the output
+# check comes before any work). A new subcommand or output flag must be added here
+# (test_every_output_flag_is_covered), so that it cannot go without the check.
+OUTPUT_FLAGS = {
+    ("collect", "--out"): ["collect", "--robot", "alpha0", "--samples", "50", "--out", "{}"],
+    ("train", "--out"): ["train", "--data", "{data}", "--out", "{}"],
+    ("table1", "--out"): ["table1", "--data", "{data}", "--out", "{}"],
+    ("table1", "--checkpoints"): ["table1", "--data", "{data}", "--out", "{ok}/t1.md", "--checkpoints", "{}"],
+    ("reproduce", "--out"): ["reproduce", "--quick", "--out", "{}"],
+    ("evaluate", "--out"): ["evaluate", "--plant", "nowhere_module:Nothing", "--out", "{}"],
+    ("sweep", "--out"): ["sweep", "--out", "{}", "--variants", "2", "--weights", "0.1", "--trials", "1",
+                         "--targets", "4", "--trajectories", "A", "--no-progress", "--no-plot",
+                         "--random-init", "1-2-4"],
+    ("bench", "--out"): ["bench", "--batches", "1", "--ticks", "2", "--lstm", "1-2-4", "--out", "{}"],
+    ("adapt", "--out"): ["adapt", "--quick", "--random-init", "1-2-4", "--out", "{}"],
+    ("elastica-study", "--out"): ["elastica-study", "--out", "{}"],
+    ("controllers", "--out"): ["controllers", "--quick", "--out", "{}"],
+    ("rig", "--log"): ["rig", "--virtual", "--ticks", "3", "--no-fsync", "--log", "{}"],
+    ("import", "--out"): ["import", "{data}", "--out", "{}", "--positions", "x,y", "--actions", "a,b",
+                          "--position-unit", "mm", "--positions-after-actions"],
+    ("fingerprint", "--out"): ["fingerprint", "{data}", "--out", "{}"],
+}
+_NPZ_ONLY = {"collect", "import"}  # their --out must name a .npz file (another name: its own one-line refusal)
+# Commands whose message does not yet say what to give instead (their own OSError text, still one line).
+_NO_ADVICE_YET = {("controllers", "--out")}
+
+
+def _output_flags(parser) -> set[str]:
+    return {a.option_strings[0] for a in parser._actions
+            if a.dest in ("out", "log_dir", "checkpoints")
+            or any(o.startswith(("--out", "--log", "--save", "--checkpoints")) for o in a.option_strings)}
+
+
+def test_every_output_flag_is_covered():
+    import argparse
+    import importlib
+
+    from jaxsoft.cli import SUBCOMMANDS, plugin_subcommands
+
+    found = set()
+    for name, (module, _) in {**SUBCOMMANDS, **plugin_subcommands()}.items():
+        parser = argparse.ArgumentParser()
+        importlib.import_module(module).add_arguments(parser)
+        found |= {(name, flag) for flag in _output_flags(parser)}
+    assert ("rig", "--log") in found and ("adapt", "--out") in found
+    assert found == set(OUTPUT_FLAGS), "add the new output flag to OUTPUT_FLAGS (and check it before any work)"
+
+
+@pytest.mark.parametrize("key", sorted(OUTPUT_FLAGS), ids=lambda k: f"{k[0]}{k[1]}")
+def test_unwritable_output_is_refused_before_the_work(tmp_path, a_file, capsys, monkeypatch, key):
+    command, flag = key
+    if command == "elastica-study":  # the output check must not depend on PyElastica being installed
+        from jaxsoft.studies import _elastica_study
+
+        monkeypatch.setattr(_elastica_study, "elastica_available", lambda: True)
+    if command == "rig":
+        from jax import numpy as jnp
+
+        from hw_bridge import session
+        from hw_bridge.virtual import LinearTestPlant
+
+        monkeypatch.setattr(session, "_virtual_plant", lambda robot, period: (
+            LinearTestPlant(period_s=period), (jnp.array([30.0, 25.0]), jnp.zeros(2))))
     data = tmp_path / "missing.npz"  # never read: the output check comes first
-    for target in _unwritable_cases(tmp_path, a_file):
-        if command[0] == "collect" and not target.endswith(".npz"):
-            continue
-        argv = [a.format(target, data=data) if "{" in a else a for a in command]
+    ok = tmp_path / "ok"
+    for target in _unwritable_cases(tmp_path, a_file, npz_only=command in _NPZ_ONLY):
+        argv = [a.format(target, data=data, ok=ok) if "{" in a else a for a in OUTPUT_FLAGS[key]]
         assert main(argv) == 2, argv
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "--out" in err[0] and "Traceback" not in err[0], err
+        captured = capsys.readouterr()
+        err = captured.err.strip().splitlines()
+        assert len(err) == 1 and f"jaxsoft {command}: error: " in err[0] and flag in err[0], err
+        assert target in err[0] and "Traceback" not in captured.err and "[Errno" not in err[0], err
+        if key not in _NO_ADVICE_YET:
+            assert "; give a" in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain_file"]  # nothing was created
 
 
 def _sweep_args(out, *extra):

@@ -16,7 +16,7 @@ import json
 import os
 import sys
 
-from . import CLIError
+from . import CLIError, check_output
 
 HELP = "adaptive hybrid weight, gradients w.r.t. w, LSTM fine-tuned through the plant population"
 DEFAULT_CHECKPOINT = os.path.join("results", "cache", "lstm.msgpack")
@@ -136,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
     from ..plants._registry import plant_entry
     from ..studies.adapt import run_adapt_study
 
+    if args.out:
+        check_output(args.out, folder=True)  # before any work: one line, exit 2
     parts = tuple(p.strip() for p in args.parts.split(",") if p.strip())
     bad = [p for p in parts if p not in PARTS]
     if bad:

@@ -19,11 +19,11 @@ import tempfile
 import threading
 import time
 
-from jaxsoft.studies._bench import emit_json
+from jaxsoft.bench._throughput import emit_json
 
 
 def memory_sweep(args) -> dict:
-    from jaxsoft.studies._bench import current_rss_mb, environment, peak_rss_mb
+    from jaxsoft.bench._throughput import current_rss_mb, environment, peak_rss_mb
     from jaxsoft.studies.sweep import SweepConfig, parse_weights, run_sweep
 
     config = SweepConfig(
@@ -96,7 +96,7 @@ def main(argv=None) -> dict:
     if args.memory_sweep is not None:
         result = memory_sweep(args)
     else:
-        from jaxsoft.studies._bench import run_benchmarks
+        from jaxsoft.bench._throughput import run_benchmarks
 
         batches = None if args.batches is None else [int(b) for b in args.batches.split(",")]
         result = run_benchmarks(quick=args.quick, batches=batches, ticks=args.ticks, lstm_label=args.lstm,

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsoft.studies._bench import emit_json
+from jaxsoft.bench._throughput import emit_json
 
 
 def _latency(host, ticks: int, rng) -> dict:
@@ -65,19 +65,19 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
-    from jaxsoft import HostController, KinematicsController, LSTMConfig, LSTMController, init_lstm_params, make_hybrid
+    from jaxsoft import WORKSPACE_MM, HostController, KinematicsController, LSTMConfig, LSTMController, init_lstm_params, make_hybrid
 
     rng = np.random.default_rng(0)
     lstm = LSTMController(LSTMConfig())
     lstm_params = init_lstm_params(lstm.config, jax.random.PRNGKey(0))
     kin = KinematicsController()
-    kin_params = kin.default_params()
+    kin_params = kin.default_params(WORKSPACE_MM / 2)
     hybrid, hybrid_params = make_hybrid(lstm.config, lstm_params, kinematics=kin, kinematics_params=kin_params, w=0.1)
 
     latency = {"floor_trivial_jit": _latency(_Floor(), args.ticks, rng)}
     latency["kinematics_iterative"] = _latency(HostController(kin, kin_params), args.ticks, rng)
     kin_r = KinematicsController(solver="ridge")
-    latency["kinematics_ridge"] = _latency(HostController(kin_r, kin_r.default_params()), args.ticks, rng)
+    latency["kinematics_ridge"] = _latency(HostController(kin_r, kin_r.default_params(WORKSPACE_MM / 2)), args.ticks, rng)
     latency["lstm_4-10-128"] = _latency(HostController(lstm, lstm_params), args.ticks, rng)
     latency["hybrid_w0.1"] = _latency(HostController(hybrid, hybrid_params), args.ticks, rng)
     floor = latency["floor_trivial_jit"]["p50_ms"]

@@ -18,7 +18,7 @@ import argparse
 import jax
 import jax.numpy as jnp
 
-from jaxsoft.studies._bench import emit_json
+from jaxsoft.bench._throughput import emit_json
 
 
 def population(n: int):
@@ -44,7 +44,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
 
     import jaxsoft
-    from jaxsoft.studies._bench import environment, peak_rss_mb, time_compiled
+    from jaxsoft.bench._throughput import environment, peak_rss_mb, time_compiled
 
     key_a, key_r = jax.random.split(jax.random.PRNGKey(0))
     actions = jaxsoft.random_smooth_actions(key_a, args.steps, 2)

@@ -36,11 +36,11 @@ def _pct(values_s, qs=(50, 99)) -> dict:
 def _host(kind: str, seed: int):
     import jax
 
-    from jaxsoft import HostController, KinematicsController
+    from jaxsoft import WORKSPACE_MM, HostController, KinematicsController
 
     kin = KinematicsController()
     if kind == "kinematics":
-        return HostController(kin, kin.default_params())
+        return HostController(kin, kin.default_params(WORKSPACE_MM / 2))
     from jaxsoft import LSTMConfig, LSTMController, init_lstm_params, make_hybrid
 
     config = LSTMConfig()  # 4 layers, window 10, hidden 128: the paper's best (untrained weights: latency only)
@@ -48,7 +48,7 @@ def _host(kind: str, seed: int):
     lstm_params = init_lstm_params(config, jax.random.PRNGKey(seed))
     if kind == "lstm":
         return HostController(lstm, lstm_params)
-    return HostController(*make_hybrid(config, lstm_params, kinematics=kin, w=0.1))
+    return HostController(*make_hybrid(config, lstm_params, kinematics=kin, w=0.1, pos_scale=WORKSPACE_MM / 2))
 
 
 def _baseline_latency(host, n: int = 200) -> dict:

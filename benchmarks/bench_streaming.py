@@ -24,7 +24,7 @@ import time
 import jax
 import numpy as np
 
-from jaxsoft.studies._bench import emit_json, environment
+from jaxsoft.bench._throughput import emit_json, environment
 
 
 def _closed_loop_errors(config, params, variants: int, targets_n: int) -> dict:
@@ -39,7 +39,7 @@ def _closed_loop_errors(config, params, variants: int, targets_n: int) -> dict:
     plant = FourChamberRobot(period_s=0.3)
     groups = {"named": named_robots(ROBOT_NAMES), "variants": sample_variants(jax.random.PRNGKey(0), variants)}
     paths = np.stack([trajectory(name, targets_n) for name in ("A", "B")])
-    hybrid, hybrid_params = make_hybrid(config, params, w=0.1)
+    hybrid, hybrid_params = make_hybrid(config, params, w=0.1, pos_scale=WORKSPACE_MM / 2)
     controllers = {"lstm": (LSTMController(config), params), "hybrid_w0.1": (hybrid, hybrid_params)}
     out = {}
     for group, robots in groups.items():
@@ -71,7 +71,7 @@ def main() -> None:
 
     from jaxsoft.controllers._lstm import LSTMConfig
     from jaxsoft.learn._train import TrainConfig, train_lstm
-    from jaxsoft.studies._bench import closed_loop_setup, closed_loop_throughput
+    from jaxsoft.bench._throughput import closed_loop_setup, closed_loop_throughput
 
     if args.data is None:
         from jaxsoft.learn._collect import collect

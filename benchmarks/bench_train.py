@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsoft.studies._bench import emit_json
+from jaxsoft.bench._throughput import emit_json
 
 
 def _matmul_gflops(repeats: int = 5) -> float:

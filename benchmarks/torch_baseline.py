@@ -1,5 +1,5 @@
 """Paper-style eager PyTorch baseline alone (JSON): one robot at a time, one LSTM forward per tick, K fitted
-by 5 Adam steps and the action by 5 more per tick (``jaxsoft.studies._bench_torch.TorchEagerHybrid``), closing the loop
+by 5 Adam steps and the action by 5 more per tick (``jaxsoft.bench._torch.TorchEagerHybrid``), closing the loop
 on the jitted per-robot plant step. Needs the ``bench`` extra (``pip install -e '.[bench]'``, torch 2.13.0
 CPU build).
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from jaxsoft.studies._bench import emit_json
+from jaxsoft.bench._throughput import emit_json
 
 
 def main(argv=None) -> dict:
@@ -25,12 +25,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
-    from jaxsoft.studies._bench import (
+    from jaxsoft.bench._throughput import (
         closed_loop_setup,
         environment,
         peak_rss_mb,
     )
-    from jaxsoft.studies._bench_torch import torch_available, torch_eager_throughput
+    from jaxsoft.bench._torch import torch_available, torch_eager_throughput
 
     ok, reason = torch_available()
     if ok and args.threads:

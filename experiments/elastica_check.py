@@ -1,6 +1,6 @@
 """SoftArm (PRB chain) against a PyElastica Cosserat rod: static bend, step response, short closed loop.
 
-Thin entry point over `jaxsoft.studies._elastica.compare_with_prb`; prints one JSON object. Needs PyElastica
+Thin entry point over `jaxsoft.studies._elastica_check.compare_with_prb`; prints one JSON object. Needs PyElastica
 (`pip install "jaxsoft[elastica]"`).
 
     python experiments/elastica_check.py [--elements 30 100] [--closed-loop-steps 20]
@@ -12,7 +12,7 @@ import time
 
 import jax
 
-from jaxsoft.studies._elastica import compare_with_prb
+from jaxsoft.studies._elastica_check import compare_with_prb
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -116,12 +116,12 @@ def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1
     Raises:
         ValueError: unknown kind, or a checkpoint missing for "lstm" / "hybrid".
     """
-    from jaxsoft import HostController, KinematicsController
+    from jaxsoft import WORKSPACE_MM, HostController, KinematicsController
 
     if kind not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
     kin = KinematicsController()
-    kin_params = kin.default_params()
+    kin_params = kin.default_params(WORKSPACE_MM / 2)  # the rig's robot is the paper's (60.94 mm square)
     if kind == "kinematics":
         return HostController(kin, kin_params), {"controller": "kinematics"}, None
     if checkpoint is None:

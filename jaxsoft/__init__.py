@@ -32,6 +32,13 @@ from .controllers import LSTMParams as LSTMParams
 from .controllers import hybrid_params as hybrid_params
 from .controllers import identify_cc as identify_cc
 from .controllers import make_hybrid as make_hybrid
+from .controllers import BuildSpec as BuildSpec
+from .controllers import ControllerEntry as ControllerEntry
+from .controllers import build_controller as build_controller
+from .controllers import controller_entry as controller_entry
+from .controllers import controller_names as controller_names
+from .controllers import parse_w as parse_w
+from .controllers import register_controller as register_controller
 from .controllers._lstm import init_lstm_params as init_lstm_params
 from .learn import Dataset as Dataset
 from .learn import DatasetWriter as DatasetWriter
@@ -46,6 +53,10 @@ from .learn import train_lstm as train_lstm
 from .loop import ClosedLoopResult as ClosedLoopResult
 from .loop import closed_loop as closed_loop
 from .loop import closed_loop_batch as closed_loop_batch
+from .loop import GridResult as GridResult
+from .loop import run_grid as run_grid
+from .loop import run_key as run_key
+from .loop import run_keys as run_keys
 from .loop import step_errors_pct as step_errors_pct
 from .loop import summarise as summarise
 from .plants import ARM_WORKSPACE_RAD as ARM_WORKSPACE_RAD
@@ -58,6 +69,7 @@ from .plants import ArmState as ArmState
 from .plants import FourChamberParams as FourChamberParams
 from .plants import FourChamberRobot as FourChamberRobot
 from .plants import PlantEntry as PlantEntry
+from .plants import PopulationSpec as PopulationSpec
 from .plants import PlantState as PlantState
 from .plants import TRAJECTORY_NAMES as TRAJECTORY_NAMES
 from .plants import SoftArm as SoftArm

@@ -17,7 +17,11 @@ Either can be overridden: an ``XLA_FLAGS`` or ``JAX_COMPILATION_CACHE_DIR`` set 
 
 import os
 import shutil
+import sys
 import tempfile
+
+# the shared test helpers (_synthetic, _host_plants) importable from the test folders that mirror the package
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")

@@ -20,6 +20,7 @@ from jaxsoft.controllers._hybrid import HybridController, hybrid_params
 from jaxsoft.controllers._interface import Controller, HostController
 from jaxsoft.controllers._kinematics import KinematicsController
 from jaxsoft.controllers._lstm import LSTMController, init_lstm_params
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 T_SHORT = 40
 
@@ -29,7 +30,7 @@ def _parts():
     lc = LSTMController(SMALL_LSTM)
     lp = init_lstm_params(SMALL_LSTM, jax.random.PRNGKey(0))  # an untrained LSTM: a poor offline controller
     kc = KinematicsController()
-    return lc, lp, kc, kc.default_params()
+    return lc, lp, kc, kc.default_params(HALF_SIDE)
 
 
 def _adaptive(**hyper):

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsoft.studies._bench import (
+from jaxsoft.bench._throughput import (
     closed_loop_setup,
     lstm_flops_per_step,
     matmul_peak_gflops,
@@ -14,7 +14,7 @@ from jaxsoft.studies._bench import (
     time_compiled,
     time_host,
 )
-from jaxsoft.studies._bench_torch import torch_available
+from jaxsoft.bench._torch import torch_available
 from jaxsoft.controllers._lstm import LSTMConfig, init_lstm_params, lstm_action
 from jaxsoft.cli import main
 
@@ -84,7 +84,7 @@ requires_torch = pytest.mark.skipif(not torch_available()[0], reason="the torch 
 def test_torch_eager_hybrid_computes_what_the_jax_hybrid_does():
     """The baseline is only fair if it does the same work: same LSTM output and the same K / action by
     Adam, tick by tick, as jaxsoft's hybrid on the same observations."""
-    from jaxsoft.studies._bench_torch import TorchEagerHybrid
+    from jaxsoft.bench._torch import TorchEagerHybrid
     from jaxsoft.controllers._interface import HostController
 
     setup = closed_loop_setup("2-3-16", w=0.3)

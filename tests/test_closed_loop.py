@@ -14,6 +14,7 @@ from jaxsoft.loop._closed_loop import closed_loop, closed_loop_batch, closed_loo
 from jaxsoft.controllers._kinematics import KinematicsController
 from jaxsoft.loop._metrics import step_errors_pct, summarise
 from jaxsoft.plants._trajectories import trajectory
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 
 class LinParams(NamedTuple):
@@ -86,7 +87,7 @@ def test_scan_equals_python_loop_over_same_compiled_steps():
     plant = jaxsoft.FourChamberRobot(period_s=0.3)
     robot = jaxsoft.named_robot("beta2")
     ctrl = KinematicsController()
-    kp = ctrl.default_params()
+    kp = ctrl.default_params(HALF_SIDE)
     targets = jnp.asarray(trajectory("B", 12))
     key = jax.random.PRNGKey(3)
     res = jax.jit(closed_loop, static_argnums=(0, 1))(plant, ctrl, robot, kp, targets, key)
@@ -142,7 +143,7 @@ def test_batch_over_robots_and_keys_no_recompilation():
 
     plant = jaxsoft.FourChamberRobot(period_s=0.4)
     ctrl = CountingKinematics()
-    kp = ctrl.default_params()
+    kp = ctrl.default_params(HALF_SIDE)
     robots = jaxsoft.named_robots(["alpha0", "beta1", "beta3"])
     targets = np.broadcast_to(trajectory("A", 6), (3, 6, 2))
     keys = jax.random.split(jax.random.PRNGKey(0), 3)

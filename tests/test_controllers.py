@@ -12,6 +12,7 @@ from jaxsoft.controllers._kinematics import KinematicsController
 from jaxsoft.controllers._lstm import LSTMController, init_lstm_params
 
 from _synthetic import SMALL_LSTM, circle_targets, closed_loop, jitted
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 SMALL = SMALL_LSTM
 
@@ -25,7 +26,7 @@ def _lstm():
 @functools.lru_cache(maxsize=None)
 def _kin(solver="iterative"):
     ctrl = KinematicsController(solver=solver)
-    return ctrl, ctrl.default_params()
+    return ctrl, ctrl.default_params(HALF_SIDE)
 
 
 def _hybrid(w=0.1, switch_step=None):

@@ -1,4 +1,4 @@
-"""SoftArm (the PRB chain) against a PyElastica Cosserat rod of the same arm (jaxsoft.studies._elastica).
+"""SoftArm (the PRB chain) against a PyElastica Cosserat rod of the same arm (jaxsoft.studies._elastica_check).
 
 Runs only where PyElastica is installed (``pip install ".[elastica]"``). Short on purpose: a 20-element
 rod, a few simulated seconds; the first run also pays numba's compilation of PyElastica (about 20-40 s).
@@ -17,7 +17,7 @@ pytest.importorskip("elastica")
 
 import jaxsoft
 from jaxsoft.controllers._interface import HostController
-from jaxsoft.studies._elastica import ElasticaArm, _diff_stats, import_elastica, prb_response
+from jaxsoft.studies._elastica_check import ElasticaArm, _diff_stats, import_elastica, prb_response
 from jaxsoft.controllers._kinematics import KinematicsController
 
 N_ELEMENTS = 20

@@ -28,6 +28,7 @@ from jaxsoft import (
     named_robot,
     trajectory,
 )
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 TICKS = 60
 SEED = 4
@@ -52,7 +53,7 @@ def test_virtual_rig_tracking_error_matches_simulator(tmp_path):
         key, sub = jax.random.split(key)
         state, obs = step(params, state, jnp.zeros(2, jnp.float32), sub)
     kin = KinematicsController()
-    host = HostController(kin, kin.default_params())
+    host = HostController(kin, kin.default_params(HALF_SIDE))
     targets = circle_trajectory(TICKS)
     sim_err = []
     for k in range(TICKS):
@@ -78,7 +79,7 @@ def test_virtual_rig_matches_batched_simulator_within_noise(tmp_path):
     plant, params = FourChamberRobot(period_s=1.0 / rate), named_robot("alpha1")
     targets = trajectory("A", ticks)
     kin = KinematicsController()
-    sim = closed_loop_batch(plant, kin, params, kin.default_params(), np.broadcast_to(targets, (runs, ticks, 2)),
+    sim = closed_loop_batch(plant, kin, params, kin.default_params(HALF_SIDE), np.broadcast_to(targets, (runs, ticks, 2)),
                             jax.random.split(jax.random.PRNGKey(11), runs), robot_axes=None, ctrl_axes=None,
                             chunk=runs)
     sim_err = np.linalg.norm(sim.positions[:, :-1] - targets[:-1], axis=-1).mean(axis=1)  # per run, mm

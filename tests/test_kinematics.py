@@ -16,6 +16,7 @@ from jaxsoft.controllers._kinematics import (
 )
 
 from _synthetic import M_MM, circle_targets, closed_loop, jitted
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 K_TRUE = np.array([[0.8, 0.2], [-0.1, 0.9]], np.float32)
 
@@ -64,7 +65,7 @@ def test_damped_action_inverts_a_regular_map_and_keeps_previous_for_zero_map():
 @pytest.mark.parametrize("solver", ["iterative", "ridge"])
 def test_closed_loop_tracks_a_circle_on_a_linear_lag_plant(solver):
     ctrl = KinematicsController(solver=solver)
-    params = ctrl.default_params()
+    params = ctrl.default_params(HALF_SIDE)
     targets = jnp.tile(circle_targets(60), (3, 1))
     xs, actions = jax.jit(lambda p, tg: closed_loop(ctrl, p, tg))(params, targets)
     err = jnp.linalg.norm(xs - targets, axis=1)
@@ -107,7 +108,7 @@ def test_bad_solver_and_parameters_are_clear_errors():
     with pytest.raises(ParameterError, match="pos_scale"):
         KinematicsController().default_params(pos_scale=0.0)
     with pytest.raises(ParameterError, match="ridge"):
-        KinematicsController(solver="ridge").default_params(ridge=0.0)
+        KinematicsController(solver="ridge").default_params(HALF_SIDE, ridge=0.0)
 
 
 def test_one_dof_arm_shapes():
@@ -133,7 +134,7 @@ finite = st.floats(-1e4, 1e4, allow_nan=False, width=32)
 def test_degenerate_histories_never_give_nan(solver, K, positions, const_action, target, n_valid):
     """Constant actions (rank-1 or zero A), singular or zero K, huge positions: the action is finite, in [-1, 1]."""
     ctrl = KinematicsController(solver=solver)
-    params = ctrl.default_params()
+    params = ctrl.default_params(HALF_SIDE)
     state = KinematicsState(
         K=jnp.asarray(K),
         pos_hist=jnp.asarray(positions) / params.pos_scale,
@@ -152,7 +153,7 @@ def test_one_glitched_sample_does_not_wedge_the_ridge_solver(glitch_mm):
     """One tracker sample far outside the working space (the largest a TX reply carries, and beyond) is
     left out of the ridge fit: K stays near the plant's map and tracking recovers within a window."""
     ctrl = KinematicsController(solver="ridge")
-    params = ctrl.default_params()
+    params = ctrl.default_params(HALF_SIDE)
     targets = jnp.asarray(circle_targets(120), jnp.float32)
     M = jnp.asarray(M_MM, jnp.float32)
     step = jax.jit(ctrl.step)

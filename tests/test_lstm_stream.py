@@ -16,6 +16,7 @@ from jaxsoft.learn._train import TrainConfig, split_bounds, train_lstm, train_ls
 from jaxsoft.learn._train_stream import stream_data, stream_predict
 
 from _synthetic import circle_targets, closed_loop, synthetic_run
+from jaxsoft.plants import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 STREAM = LSTMConfig(layers=2, window=4, hidden=16, dropout=0.1, streaming=True)
 TC = TrainConfig(max_epochs=25, patience=4, batch_size=32, lr=3e-3, seed=0)
@@ -104,14 +105,14 @@ def test_checkpoint_and_hybrid_closed_loop(trained, tmp_path):
     path = save_checkpoint(tmp_path / "s.msgpack", trained.config, trained.params)
     config, params, _ = load_checkpoint(path)
     assert config == STREAM
-    hybrid, hp = make_hybrid(config, params, w=0.3)
+    hybrid, hp = make_hybrid(config, params, w=0.3, pos_scale=HALF_SIDE)
     targets = circle_targets(30)
     run_one = jax.jit(lambda p, x0: closed_loop(hybrid, p, targets, x0)[0])
     xs = jax.vmap(run_one, in_axes=(None, 0))(hp, jnp.zeros((3, 2)) + jnp.arange(3.0)[:, None])
     assert xs.shape == (3, 30, 2) and bool(jnp.all(jnp.isfinite(xs)))
     err = np.linalg.norm(np.asarray(xs[:, 10:]) - np.asarray(targets[10:]), axis=-1).mean()
     untrained = init_lstm_params(config, jax.random.PRNGKey(0), params.norm)
-    _, hp0 = make_hybrid(config, untrained, w=0.3)
+    _, hp0 = make_hybrid(config, untrained, w=0.3, pos_scale=HALF_SIDE)
     err0 = np.linalg.norm(np.asarray(run_one(hp0, jnp.zeros(2))[10:]) - np.asarray(targets[10:]), axis=-1).mean()
     assert err < 0.5 * err0  # the trained network tracks (about 9 against 25 mm on the 12 mm circle)
 

@@ -17,6 +17,7 @@ from jaxsoft.controllers._jacobian import JacobianController, broyden_update
 from jaxsoft.controllers._kinematics import KinematicsController
 from jaxsoft.controllers._lstm import LSTMController, init_lstm_params
 from jaxsoft.plants._robots import WORKSPACE_HALF_SIDE_MM
+from jaxsoft.plants._robots import WORKSPACE_HALF_SIDE_MM as HALF_SIDE
 
 from _synthetic import M_MM, SMALL_LSTM, circle_targets, closed_loop, jitted
 
@@ -24,13 +25,13 @@ from _synthetic import M_MM, SMALL_LSTM, circle_targets, closed_loop, jitted
 @functools.lru_cache(maxsize=None)
 def _jac():
     c = JacobianController()
-    return c, c.default_params()
+    return c, c.default_params(HALF_SIDE)
 
 
 @functools.lru_cache(maxsize=None)
 def _arx(na=1, nb=1):
     c = ARXController(na=na, nb=nb)
-    return c, c.default_params()
+    return c, c.default_params(HALF_SIDE)
 
 
 CONTROLLERS = {"jacobian": _jac, "arx": _arx, "arx-2-2": lambda: _arx(2, 2)}
@@ -116,7 +117,7 @@ def test_rls_recovers_the_arx_model_of_the_lag_plant():
     """The lag plant x+ = (1 - lag) x + lag M a is ARX(1, 1): RLS with lam = 1 recovers it exactly."""
     lag = 0.6
     ctrl = ARXController()
-    params = ctrl.default_params(forgetting=1.0, prior_cov=1e4)
+    params = ctrl.default_params(HALF_SIDE, forgetting=1.0, prior_cov=1e4)
     rng = np.random.default_rng(3)
     x = np.zeros(2)
     state = jitted(ctrl)[0](params, jnp.asarray(x, jnp.float32))
@@ -146,7 +147,7 @@ def test_arx_tracks_the_lag_plant_better_than_k():
     """ARX models the lag, K does not: on the lag plant ARX's steady error is far below K's."""
     targets = circle_targets(120)
     errs = {}
-    for name, (ctrl, params) in {"arx": _arx(), "K": (KinematicsController(), KinematicsController().default_params())}.items():
+    for name, (ctrl, params) in {"arx": _arx(), "K": (KinematicsController(), KinematicsController().default_params(HALF_SIDE))}.items():
         xs, _ = jax.jit(lambda p, t, c=ctrl: closed_loop(c, p, t, lag=0.3))(params, targets)
         errs[name] = float(np.linalg.norm(np.asarray(xs) - np.asarray(targets), axis=1)[60:].mean())
     assert errs["arx"] < 0.1 < errs["K"]
@@ -169,13 +170,13 @@ def test_usable_in_place_of_k_in_the_hybrid(name):
 
 def test_bad_parameters_are_refused_with_the_field_named():
     with pytest.raises(ParameterError, match="rate"):
-        JacobianController().default_params(rate=1.5)
+        JacobianController().default_params(HALF_SIDE, rate=1.5)
     with pytest.raises(ParameterError, match="damping"):
-        JacobianController().default_params(damping=0.0)
+        JacobianController().default_params(HALF_SIDE, damping=0.0)
     with pytest.raises(ParameterError, match="forgetting"):
-        ARXController().default_params(forgetting=1.2)
+        ARXController().default_params(HALF_SIDE, forgetting=1.2)
     with pytest.raises(ParameterError, match="units"):
-        KinematicsController().default_params(units="inch")
+        KinematicsController().default_params(HALF_SIDE, units="inch")
 
 
 def test_kinematics_mm_units_is_the_paper_fit():
@@ -187,7 +188,7 @@ def test_kinematics_mm_units_is_the_paper_fit():
     np.testing.assert_array_equal(state.K, np.eye(2))
     # In mm the identity start is 30 times too small: after 30 ticks K is still far from M_MM.
     xs, _ = jax.jit(lambda pp, t: closed_loop(kc, pp, t))(p, circle_targets(30))
-    xn, _ = jax.jit(lambda pp, t: closed_loop(kc, pp, t))(kc.default_params(), circle_targets(30))
+    xn, _ = jax.jit(lambda pp, t: closed_loop(kc, pp, t))(kc.default_params(HALF_SIDE), circle_targets(30))
     e = lambda xs: float(np.linalg.norm(np.asarray(xs) - np.asarray(circle_targets(30)), axis=1).mean())  # noqa: E731
     assert e(xs) > 2 * e(xn)
 

@@ -1,8 +1,8 @@
-"""Host-side work over worker processes (jaxsoft.studies._parallel)."""
+"""Host-side work over worker processes (jaxsoft._parallel)."""
 
 import pytest
 
-from jaxsoft.studies._parallel import default_workers, parallel_map
+from jaxsoft._parallel import default_workers, parallel_map
 
 
 def _divide(a, b):

@@ -219,7 +219,7 @@ def test_softest_arm_survives_full_actuation_reversal():
 
 
 def _first_mode(n_links, joints):
-    from jaxsoft.studies._elastica import prb_first_mode
+    from jaxsoft.studies._elastica_check import prb_first_mode
 
     return prb_first_mode(jaxsoft.arm_params(10e3, 0.5), n_links, joints=joints)
 
@@ -229,7 +229,7 @@ def test_midpoint_joints_converge_at_second_order_base_joints_at_first():
     with the chain's stiffness ``k = E I / L / (1 + phi)`` (``omega_EB / sqrt(1 + phi)``): joints at the
     segments' midpoints (the midpoint rule) cut the error about 4x from 2 to 4 links, joints at their bases
     (the left-endpoint rule) about 2x (measured 4.5x and 1.7x)."""
-    from jaxsoft.studies._elastica import cantilever_first_mode
+    from jaxsoft.studies._elastica_check import cantilever_first_mode
 
     p = jaxsoft.arm_params(10e3, 0.5)
     phi = 10e3 * np.pi * 0.01**4 / 4 / 0.2 / float(p.bend_stiffness) - 1.0

@@ -12,6 +12,8 @@ import jaxsoft
 from jaxsoft.cli import main
 
 TABLE2_ROWS = ("alpha0-LSTM", "alpha*-LSTM", "alpha*-Hybrid", "beta*-LSTM", "beta*-Hybrid")
+#: The paper's stages and those beyond it, on both plant models (the default is the paper's on one model).
+QUICK_ARGS = ("--quick", "--beyond", "--plant-models", "memory,quasi_static")
 TABLE3_ROWS = tuple(f"{g}-{s}" for g in ("alpha*", "beta*") for s in ("4Hz", "2.5Hz", "300 steps", "500 steps"))
 
 
@@ -23,7 +25,7 @@ def _finite_ms(d):
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
     t0 = time.perf_counter()
-    rc = main(["reproduce", "--quick", "--out", str(out)])
+    rc = main(["reproduce", *QUICK_ARGS, "--out", str(out)])
     return out, rc, time.perf_counter() - t0
 
 
@@ -121,12 +123,42 @@ def test_second_run_uses_the_cache(quick_run, capsys):
     assert rc == 0
     before = {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
     capsys.readouterr()
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    assert main(["reproduce", *QUICK_ARGS, "--out", str(out)]) == 0
     err = capsys.readouterr().err
     # 11 stages of the memory plant, 8 of the other (all but sim_study, elastica_study and adapt); no stage
     # recomputed (no timing: a noisy machine)
     assert err.count("cached") == 19 and "running" not in err
     assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")} == before
+
+
+def test_default_is_the_paper_on_the_default_plant():
+    from jaxsoft.cli.reproduce import parse_plant_models, select_stages
+    from jaxsoft.studies.reproduce import PAPER_STAGES, STAGES, ReproduceConfig
+
+    assert ReproduceConfig().plant_models == ("memory",) == ReproduceConfig.quick_config().plant_models
+    assert select_stages(None, False) == PAPER_STAGES
+    assert set(STAGES) - set(PAPER_STAGES) == {"controllers", "adapt", "elastica_study"}
+    assert select_stages(None, True) == STAGES and select_stages("table2, table4", False) == ("table2", "table4")
+    assert parse_plant_models("memory,quasi_static") == ("memory", "quasi_static")
+    for bad in ("memory,memory", "elastic", ""):
+        with pytest.raises(jaxsoft.CLIError, match="--plant-models"):
+            parse_plant_models(bad)
+
+
+@pytest.mark.slow
+def test_quick_default_names_what_it_did_not_run(quick_run, tmp_path):
+    """The default run's results.json: per-stage wall and CPU times, and the command of each study it did not
+    run (only the fast fig5b stage computed here)."""
+    out, rc, _ = quick_run
+    assert rc == 0
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "fig5b"]) == 0
+    r = json.loads((tmp_path / "results.json").read_text())
+    assert r["plant_models"] == ["memory"]
+    st = r["stage_times_s"]["fig5b"]
+    assert st["wall_s"] > 0 and st["cpu_s"] > 0 and st["cached"] is False
+    assert set(r["not_run"]) == {"controllers", "adapt", "elastica_study", "plant_models"}
+    assert "--beyond" in r["not_run"]["controllers"] and "quasi_static" in r["not_run"]["plant_models"]
+    assert "## Not run in this invocation" in (tmp_path / "report.md").read_text()
 
 
 def test_user_errors(tmp_path, capsys):
@@ -142,7 +174,7 @@ def test_interrupted_run_recomputes_only_missing_stages(quick_run, capsys):
     old = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
     (out / "stages" / "table4.json").unlink()  # as if the run had stopped before table4 finished
     capsys.readouterr()
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    assert main(["reproduce", *QUICK_ARGS, "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert err.count("cached") == 18 and "table4: running" in err  # 19 stages (11 + 8), table4 recomputed
     new = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]

@@ -37,7 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robots", default=None, help="named robots, comma-separated (default all seven)")
     parser.add_argument("--trials", type=int, default=None, help="trials per robot and trajectory (default 3)")
     parser.add_argument("--targets", type=int, default=None, help="targets per trajectory (default 400)")
-    parser.add_argument("--weights", default=None, help="fixed-w grid START:STOP:COUNT (default 0:1:21)")
+    parser.add_argument("--w", "--weights", dest="weights", default=None,
+                        help="the fixed-w grid: START:STOP:COUNT or a list, including 0 (default 0:1:21; "
+                             "--weights is the former spelling)")
     parser.add_argument("--solver", choices=("iterative", "ridge"), default="iterative")
     parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated subset of {','.join(PARTS)}")
     parser.add_argument("--grad-steps", type=int, default=None)
@@ -79,7 +81,7 @@ def config_from_args(args: argparse.Namespace):
     if args.weights is not None:
         ws = tuple(float(w) for w in parse_weights(args.weights))
         if 0.0 not in ws:
-            raise CLIError(f"--weights must include 0 (the LSTM alone), got {args.weights}")
+            raise CLIError(f"--w must include 0 (the LSTM alone), got {args.weights}")
         fields["weights"] = ws
     return AdaptConfig(**fields)
 

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..studies._bench import run_benchmarks
+    from ..bench._throughput import run_benchmarks
 
     try:
         batches = None if args.batches is None else [int(b) for b in args.batches.split(",") if b.strip()]

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         if args.plant is not None:
-            from ..studies._host_plant import collect_host_plant
+            from ..learn._host_plant import collect_host_plant
 
             with load_plant_from_args(args) as plant:
                 meta = collect_host_plant(plant, args.out, n_samples=args.samples, seed=args.seed,

@@ -19,7 +19,7 @@ HELP = "run a controller on a plant outside JAX along a trajectory (error % of t
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..studies._host_plant import CONTROLLER_KINDS
+    from ..learn._host_plant import CONTROLLER_KINDS
 
     parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     add_plant_arguments(parser, required=True)
@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "needed by lstm, hybrid and adaptive, and gives the working space")
     parser.add_argument("--controller", choices=CONTROLLER_KINDS, default="hybrid", help="which controller: the LSTM, the kinematics controller, the hybrid with --w, or the adaptive hybrid "
                              "(its weight follows the two controllers' evidence; --w is not used)")
-    parser.add_argument("--w", type=float, default=0.1, help="the hybrid's weight of the kinematics action")
+    parser.add_argument("--w", default="0.1", help="the hybrid's weight of the kinematics action, in [0, 1]")
     parser.add_argument("--trajectory", default="A", help="A, B (resized to the working space) or a CSV file "
                         "of targets, one row per tick")
     parser.add_argument("--targets", type=int, default=400, help="targets of trajectory A or B")
@@ -61,10 +61,11 @@ def run(args: argparse.Namespace) -> int:
     from .._io import atomic_write, atomic_write_text
     from ..learn._checkpoint import load_checkpoint
     from ..learn._dataset import load_dataset
-    from ..studies._host_plant import evaluate_host_plant, plot_evaluation, resolve_workspace
+    from ..learn._host_plant import evaluate_host_plant, plot_evaluation, resolve_workspace
 
-    if not 0.0 <= args.w <= 1.0:
-        raise CLIError(f"--w must lie in [0, 1], got {args.w}")
+    from ..controllers._registry import parse_w
+
+    args.w = parse_w(args.w, "--w", single=True)
     if (args.workspace_side is None) != (args.workspace_centre is None):
         raise CLIError("--workspace-side and --workspace-centre go together")
     if args.out:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 from . import CLIError, check_output
@@ -14,8 +15,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="results", help="output folder (default: results/)")
     parser.add_argument("--force", action="store_true", help="recompute every stage even when cached")
     parser.add_argument("--stages", default=None,
-                        help="comma-separated subset of stages to run (default all: collect,train,fig5b,table1,"
-                             "table2,table3,table4,sim_study,elastica_study,controllers,adapt)")
+                        help="comma-separated subset of stages to run (default the paper's experiments: collect,"
+                             "train,fig5b,table1,table2,table3,table4,sim_study; with --beyond also "
+                             "elastica_study,controllers,adapt)")
+    parser.add_argument("--beyond", action="store_true",
+                        help="also run the studies beyond the paper: the rod study (the elastica extra), every "
+                             "controller on every robot, the adaptive hybrid")
+    parser.add_argument("--plant-models", default="memory", metavar="MODELS",
+                        help="comma-separated four-chamber plant models to run the tables on, the first the main "
+                             "one (default memory; memory,quasi_static puts the memory-free plant beside it)")
     parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     parser.add_argument("--max-epochs", type=int, default=None,
                         help="the main LSTM's epoch budget (default 100, to early stopping with patience 5; quick 3)")
@@ -49,9 +57,35 @@ def _use_xla_cache(off: bool) -> None:
         pass  # an unwritable home: run without the cache
 
 
+def select_stages(text: str | None, beyond: bool) -> tuple[str, ...]:
+    """The stages to run: ``--stages`` as given, else the paper's experiments (and with ``--beyond`` every
+    stage). Raises :class:`CLIError` naming an unknown stage."""
+    from ..studies.reproduce import PAPER_STAGES, STAGES
+
+    if not text:
+        return STAGES if beyond else PAPER_STAGES
+    stages = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in stages if s not in STAGES]
+    if bad or not stages:
+        raise CLIError(f"--stages: unknown stage(s) {bad}; allowed: {', '.join(STAGES)}")
+    return stages
+
+
+def parse_plant_models(text: str) -> tuple[str, ...]:
+    """``--plant-models``: distinct names of the four-chamber plant models, comma-separated."""
+    from ..plants._pneumatic import MODELS
+
+    models = tuple(m.strip() for m in str(text).split(",") if m.strip())
+    bad = [m for m in models if m not in MODELS]
+    if not models or bad or len(set(models)) != len(models):
+        raise CLIError(f"--plant-models takes distinct names from {', '.join(MODELS)}, comma-separated; "
+                       f"got {text!r}")
+    return models
+
+
 def run(args: argparse.Namespace) -> int:
     from .._errors import JaxsoftError
-    from ..studies.reproduce import STAGES, ReproduceConfig, reproduce
+    from ..studies.reproduce import ReproduceConfig, reproduce
 
     overrides = {"seed": args.seed}
     if args.max_epochs is not None:
@@ -64,12 +98,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--table1-cells must list lstm and/or gru, got {args.table1_cells!r}")
     if cells != ["lstm"]:
         config = config.with_table1_cells(tuple(cells))
-    stages = STAGES
-    if args.stages:
-        stages = tuple(s.strip() for s in args.stages.split(",") if s.strip())
-        bad = [s for s in stages if s not in STAGES]
-        if bad:
-            raise CLIError(f"--stages: unknown stage(s) {bad}; allowed: {', '.join(STAGES)}")
+    stages = select_stages(args.stages, args.beyond)
+    config = dataclasses.replace(config, plant_models=parse_plant_models(args.plant_models))
     check_output(args.out, folder=True)
     try:
         os.makedirs(args.out, exist_ok=True)

@@ -2,7 +2,7 @@
 
 Examples::
 
-    jaxsoft sweep --out runs/w --checkpoint results/lstm.msgpack --weights 0:1:21 --variants 1000
+    jaxsoft sweep --out runs/w --checkpoint results/lstm.msgpack --w 0:1:21 --variants 1000
     jaxsoft sweep --out runs/arms --plant arm --checkpoint arm_lstm.msgpack --E-pa 5e3:15e3:5 --nu 0.25:0.75:5
 
 Running the same command again resumes after the finished chunks.
@@ -26,17 +26,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--plant", choices=plant_names(), default="four_chamber",
                         help="registered plant (default four_chamber)")
-    from ..studies.sweep._config import CONTROLLERS
+    from ..studies.sweep._config import sweep_controllers
 
-    parser.add_argument("--controller", choices=CONTROLLERS, default="hybrid",
-                        help="hybrid (LSTM + K, swept over --weights), hybrid-jacobian / hybrid-arx (the Jacobian "
+    parser.add_argument("--controller", choices=sweep_controllers(), default="hybrid",
+                        help="hybrid (LSTM + K, swept over --w), hybrid-jacobian / hybrid-arx (the Jacobian "
                              "or ARX model in place of K), lstm (w = 0; a GRU checkpoint gives the GRU), an "
                              "online controller alone (w = 1): kinematics, jacobian, arx; or cc, the four-chamber "
                              "CC baseline identified on alpha0's run collected in the sweep's plant with --seed "
                              "(--cc-samples, --cc-steps; no network)")
-    parser.add_argument("--weights", default=None,
+    parser.add_argument("--w", "--weights", dest="weights", default=None,
                         help="values of w: START:STOP:COUNT (0:1:21), a list (0,0.1,0.5) or one value "
-                             "(default 0.1 for the hybrid)")
+                             "(default 0.1 for the hybrid; --weights is the former spelling)")
     parser.add_argument("--solver", choices=("iterative", "ridge"), default="iterative",
                         help="kinematics fit: paper-faithful Adam steps or the exact ridge solve")
     parser.add_argument("--robots", default="", help="named robots, comma-separated (alpha0,...,beta3)")
@@ -86,13 +86,16 @@ def config_from_args(args: argparse.Namespace):
 
     entry = plant_entry(args.plant)
     arm = args.plant == "arm"  # --E-pa / --nu are the arm's flags
-    fixed_w = None if args.controller.startswith("hybrid") else (0.0,) if args.controller == "lstm" else (1.0,)
+    from ..controllers._registry import controller_entry
+
+    ctrl_entry = controller_entry(args.controller)
+    fixed_w = None if "w" in ctrl_entry.vmapped else (1.0,) if ctrl_entry.online_only else (0.0,)
     if args.weights is None:
         weights = fixed_w or (0.1,)
     else:
         weights = parse_weights(args.weights)
         if fixed_w is not None and weights != fixed_w:
-            raise ConfigError(f"--weights applies to --controller hybrid, hybrid-jacobian and hybrid-arx only "
+            raise ConfigError(f"--w applies to --controller hybrid, hybrid-jacobian and hybrid-arx only "
                               f"({args.controller} is w = {fixed_w[0]:g})")
     if args.variants is not None and args.variants < 1:
         raise ConfigError(f"--variants must be an integer >= 1, got {args.variants} (zero variants is not a sweep)")
@@ -188,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(str(exc)) from None
     import jax
 
-    from ..studies._bench import peak_rss_mb
+    from .._resources import peak_rss_mb
 
     report = {
         "out": str(result.out_dir),

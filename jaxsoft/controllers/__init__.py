@@ -25,3 +25,10 @@ from ._kinematics import KinematicsParams as KinematicsParams
 from ._lstm import LSTMConfig as LSTMConfig
 from ._lstm import LSTMController as LSTMController
 from ._lstm import LSTMParams as LSTMParams
+from ._registry import BuildSpec as BuildSpec
+from ._registry import ControllerEntry as ControllerEntry
+from ._registry import build_controller as build_controller
+from ._registry import controller_entry as controller_entry
+from ._registry import controller_names as controller_names
+from ._registry import parse_w as parse_w
+from ._registry import register_controller as register_controller

@@ -42,7 +42,6 @@ import numpy as np
 
 from ._interface import push
 from .._errors import ConfigError, ParameterError
-from ..plants._robots import WORKSPACE_HALF_SIDE_MM
 from .._types import Action, Array, Float, Observation, Scalar
 
 __all__ = ["ARXController", "ARXParams", "ARXState", "rls_update"]
@@ -136,7 +135,7 @@ class ARXController:
 
     def default_params(
         self,
-        pos_scale: float = WORKSPACE_HALF_SIDE_MM,
+        pos_scale: float | None = None,
         pos_offset=None,
         forgetting: float = 0.95,
         prior_cov: float = 10.0,
@@ -151,6 +150,10 @@ class ARXController:
             ParameterError: a value not finite or not positive, ``forgetting`` above 1, or ``pos_offset``
                 of the wrong shape.
         """
+        if pos_scale is None:
+            raise ParameterError(
+                "pos_scale is required: the position units per normalised unit of *your* plant (e.g. jaxsoft.plant_entry(name).position_scale, or half the working-space side measured from your data); "
+                "no robot's value is assumed")
         values = dict(pos_scale=pos_scale, forgetting=forgetting, prior_cov=prior_cov, max_cov_trace=max_cov_trace,
                       damping=damping)
         for name, value in values.items():

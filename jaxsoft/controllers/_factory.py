@@ -20,21 +20,24 @@ def make_hybrid(
     kinematics_params: Any = None,
     w: Any = 0.1,
     switch_step: Any = None,
+    pos_scale: float | None = None,
 ) -> tuple[HybridController, HybridParams]:
     """The hybrid ``a = w a_K + (1 - w) a_LSTM`` and its validated parameters.
 
     Args:
         lstm_config, lstm_params: the offline controller (e.g. from :func:`jaxsoft.load_checkpoint`).
         kinematics: the online controller (default: ``KinematicsController`` with the LSTM's dims).
-        kinematics_params: its parameters (default: ``kinematics.default_params()``).
+        kinematics_params: its parameters (default: ``kinematics.default_params(pos_scale)``).
         w: weight of the kinematics action in ``[0, 1]``; a scalar or one value per run.
         switch_step: tick from which ``w = 1`` (Table 4's ablation); ``None`` never.
+        pos_scale: the plant's position units per normalised unit (its working space's half-side, e.g.
+            ``plant_entry(name).position_scale``); required unless ``kinematics_params`` is given.
     Returns:
         ``(controller, params)``.
     """
     if kinematics is None:
         kinematics = KinematicsController(obs_dim=lstm_config.obs_dim, act_dim=lstm_config.act_dim)
     if kinematics_params is None:
-        kinematics_params = kinematics.default_params()
+        kinematics_params = kinematics.default_params(pos_scale)
     controller = HybridController(LSTMController(lstm_config), kinematics)
     return controller, hybrid_params(lstm_params, kinematics_params, w, switch_step)

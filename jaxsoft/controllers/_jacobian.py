@@ -38,7 +38,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError, ParameterError
-from ..plants._robots import WORKSPACE_HALF_SIDE_MM
 from .._types import Action, Array, Float, Observation, Scalar
 
 __all__ = ["JacobianController", "JacobianParams", "JacobianState", "broyden_update", "damped_increment"]
@@ -123,7 +122,7 @@ class JacobianController:
 
     def default_params(
         self,
-        pos_scale: float = WORKSPACE_HALF_SIDE_MM,
+        pos_scale: float | None = None,
         damping: float = 1e-2,
         rate: float = 1.0,
         min_step: float = 0.03,
@@ -132,7 +131,7 @@ class JacobianController:
     ) -> JacobianParams:
         """Validated parameters.
 
-        Defaults: the kinematics controller's position scale (the working space's half-side, mm); damping
+        ``pos_scale`` (required): the working space's half-side in the plant's units; damping
         ``1e-2`` (a step of size 1 costs as much as a tracking error of 0.1 half-sides); the classical
         Broyden step; ``max_step = 0.25`` per tick, a little above the dataset's bound on the change
         between adjacent actions (0.1) so the controller can follow a trajectory but not jump.
@@ -147,6 +146,10 @@ class JacobianController:
         Raises:
             ParameterError: a value not finite, not positive, or ``rate`` outside ``(0, 1]``.
         """
+        if pos_scale is None:
+            raise ParameterError(
+                "pos_scale is required: the position units per normalised unit of *your* plant (e.g. jaxsoft.plant_entry(name).position_scale, or half the working-space side measured from your data); "
+                "no robot's value is assumed")
         values = dict(pos_scale=pos_scale, damping=damping, rate=rate, min_step=min_step, max_step=max_step)
         for name, value in values.items():
             if not (np.isfinite(value) and value > 0):

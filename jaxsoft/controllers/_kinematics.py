@@ -22,7 +22,7 @@ Two solvers (``KinematicsController(solver=...)``):
 
 **Units.** The fit is done in normalised units: positions are mapped to
 ``(p - pos_offset) / pos_scale`` before entering ``P`` or the target, actions are already in ``[-1, 1]``.
-With ``pos_scale`` the working space's half-side (30.47 mm, the default) a full actuation moves the tip
+With ``pos_scale`` the working space's half-side (required: 30.47 mm for the paper's robot) a full actuation moves the tip
 by order one, so the identity start is a sensible prior and a handful of Adam steps of size 0.02 can
 reach the true map. In raw millimetres (``pos_scale = 1``) the true ``K`` has entries of order 30 and the
 iterative solver, which moves each entry by about 0.02 per step, is still near the identity after many
@@ -51,7 +51,6 @@ import numpy as np
 
 from ._interface import push
 from .._errors import ConfigError, ParameterError
-from ..plants._robots import WORKSPACE_HALF_SIDE_MM
 from .._types import Action, Array, Float, Observation, Scalar
 
 __all__ = [
@@ -240,7 +239,7 @@ class KinematicsController:
 
     def default_params(
         self,
-        pos_scale: float = WORKSPACE_HALF_SIDE_MM,
+        pos_scale: float | None = None,
         pos_offset=None,
         lr: float = 0.02,
         ridge: float = 1e-2,
@@ -265,6 +264,10 @@ class KinematicsController:
             raise ParameterError(f"units must be one of {UNITS}, got {units!r}")
         if units == "mm":
             pos_scale, pos_offset = 1.0, None
+        if pos_scale is None:
+            raise ParameterError(
+                "pos_scale is required: the position units per normalised unit of *your* plant (e.g. jaxsoft.plant_entry(name).position_scale, or half the working-space side measured from your data); "
+                "no robot's value is assumed")
         checks = {"pos_scale": (pos_scale, "> 0"), "lr": (lr, "> 0"), "damping": (damping, "> 0")}
         for name, (value, rule) in checks.items():
             if not (np.isfinite(value) and value > 0):

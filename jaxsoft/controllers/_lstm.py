@@ -31,6 +31,8 @@ import numpy as np
 
 from ._interface import push
 from .._errors import ConfigError
+from ._lstm_cell import _sigmoid as _sigmoid
+from ._lstm_cell import lstm_gates as lstm_gates
 from .._types import Action, Array, Float, Observation
 
 __all__ = [
@@ -290,19 +292,6 @@ class LSTMNet(nn.Module):
 
         _, out = jax.lax.scan(cell, jnp.zeros((H,), gates_in.dtype), gates_in)
         return out
-
-
-def _sigmoid(x):
-    """The logistic function as ``0.5 tanh(x / 2) + 0.5``."""
-    return 0.5 * jnp.tanh(0.5 * x) + 0.5
-
-
-def lstm_gates(g, c):
-    """Eq. 1 from the gate pre-activations ``g`` (``(..., 4H)``, PyTorch order ``i, f, g, o``) and the cell
-    state ``c``: returns the new ``(h, c)``. The one cell update of the window and the streaming LSTM."""
-    i, f, gg, o = jnp.split(g, 4, axis=-1)
-    c = _sigmoid(f) * c + _sigmoid(i) * jnp.tanh(gg)
-    return _sigmoid(o) * jnp.tanh(c), c
 
 
 def dropout_masks(key, rate, batch: int, config: LSTMConfig) -> Float[Array, "batch layers_1 window hidden"]:

@@ -22,8 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from .._types import Action, Array, Float, Observation
-
-from ._lstm import lstm_gates
+from ._lstm_cell import lstm_gates
 
 __all__ = ["StreamState", "rest_features", "rested_state", "stream_cell", "stream_features", "stream_init",
            "stream_step"]

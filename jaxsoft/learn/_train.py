@@ -41,6 +41,12 @@ from ..controllers._lstm import (
     init_lstm_params,
 )
 
+from ._split import TEST_ERROR_DEFINITION as TEST_ERROR_DEFINITION
+from ._split import TrainConfig as TrainConfig
+from ._split import TrainResult as TrainResult
+from ._split import _error_pct as _error_pct
+from ._split import split_bounds as split_bounds
+
 __all__ = [
     "TrainConfig",
     "TrainResult",
@@ -53,42 +59,6 @@ __all__ = [
     "TEST_ERROR_DEFINITION",
 ]
 
-TEST_ERROR_DEFINITION = (
-    "mean absolute actuation error on the test split (last 20 % of the run, prediction clipped to "
-    "[-1, 1]) divided by the actuation range 2, in %"
-)
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """Optimisation settings (the authors' sister code: Adam 1e-3, batch 64, patience 5).
-
-    Attributes:
-        lr: Adam learning rate.
-        batch_size: samples per step.
-        max_epochs: upper bound on epochs.
-        patience: epochs without a new best validation loss before stopping.
-        split: fractions (train, validation, test), contiguous in time; must sum to 1.
-        seed: PRNG seed for initialisation, shuffling and dropout.
-    """
-
-    lr: float = 1e-3
-    batch_size: int = 64
-    max_epochs: int = 100
-    patience: int = 5
-    split: tuple[float, float, float] = (0.7, 0.1, 0.2)
-    seed: int = 0
-
-    def __post_init__(self):
-        if not (self.lr > 0 and np.isfinite(self.lr)):
-            raise ConfigError(f"lr must be > 0, got {self.lr}")
-        for name in ("batch_size", "max_epochs", "patience"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if len(self.split) != 3 or min(self.split) <= 0 or abs(sum(self.split) - 1.0) > 1e-9:
-            raise ConfigError(f"split must be three positive fractions summing to 1, got {self.split}")
-
-
 @dataclasses.dataclass(frozen=True)
 class WindowedData:
     """Normalised windows: ``x (n, window, features)``, labels ``y (n, act)`` normalised, ``a`` raw."""
@@ -96,13 +66,6 @@ class WindowedData:
     x: np.ndarray
     y: np.ndarray
     a: np.ndarray
-
-
-def split_bounds(n: int, split: Sequence[float]) -> tuple[int, int]:
-    """Indices ``(i_val, i_test)`` so that samples ``[0, i_val)`` train, ``[i_val, i_test)`` validate."""
-    i_val = int(round(n * split[0]))
-    i_test = int(round(n * (split[0] + split[1])))
-    return i_val, i_test
 
 
 def make_windows(config: LSTMConfig, positions, actions, norm: Normalisation) -> WindowedData:
@@ -131,66 +94,9 @@ def make_windows(config: LSTMConfig, positions, actions, norm: Normalisation) ->
     return WindowedData(x=x.astype(np.float32), y=an[t].astype(np.float32), a=actions[t])
 
 
-@dataclasses.dataclass
-class TrainResult:
-    """Outcome of training one model.
-
-    Attributes:
-        config: the LSTM configuration.
-        params: weights of the best validation epoch, with the training split's normalisation.
-        history: per epoch ``{"epoch", "train_loss", "val_loss", "time_s"}`` (normalised MSE; wall time
-            of the epoch, the first one including compilation).
-        best_epoch: epoch (1-based) of the best validation loss.
-        epochs_run: epochs trained before early stopping (or ``max_epochs``).
-        stopped_early: whether patience ran out (otherwise ``max_epochs`` was reached).
-        val_error_pct, test_error_pct: the test-error definition above on the validation / test split.
-        train_time_s: wall time of the training loop, compilation included.
-        compile_time_s: time of the first epoch minus the median epoch time (an estimate).
-        n_samples: dataset size ``T``; split sizes in ``split_sizes``.
-    """
-
-    config: LSTMConfig
-    params: LSTMParams
-    history: list
-    best_epoch: int
-    epochs_run: int
-    stopped_early: bool
-    val_error_pct: float
-    test_error_pct: float
-    train_time_s: float
-    compile_time_s: float
-    n_samples: int
-    split_sizes: tuple
-    train_config: TrainConfig
-
-    def summary(self) -> dict:
-        """JSON-friendly summary (no weights)."""
-        return {
-            "config": self.config.to_dict(),
-            "label": self.config.label,
-            "train_config": dataclasses.asdict(self.train_config),
-            "best_epoch": self.best_epoch,
-            "epochs_run": self.epochs_run,
-            "stopped_early": self.stopped_early,
-            "val_error_pct": self.val_error_pct,
-            "test_error_pct": self.test_error_pct,
-            "test_error_definition": TEST_ERROR_DEFINITION,
-            "train_time_s": self.train_time_s,
-            "compile_time_s": self.compile_time_s,
-            "n_samples": self.n_samples,
-            "split_sizes": list(self.split_sizes),
-            "history": self.history,
-        }
-
-
 def _predict(config: LSTMConfig, variables, x, chunk: int = 1024):
     net = _net(config)
     return jax.lax.map(lambda xi: net.apply(variables, xi), x, batch_size=min(chunk, x.shape[0]))
-
-
-def _error_pct(pred_n, a_true, norm: Normalisation):
-    a_hat = jnp.clip(pred_n * norm.act_std + norm.act_mean, -1.0, 1.0)
-    return 100.0 * jnp.mean(jnp.abs(a_hat - a_true)) / 2.0
 
 
 def evaluate(config: LSTMConfig, params: LSTMParams, positions, actions) -> dict:

@@ -109,7 +109,7 @@ def _chunks(x, y, streams: int, window: int, offset: int):
 
 def train_streaming_lstm(config: LSTMConfig, positions, actions, train_config=None, *, progress: bool = True):
     """Train a streaming LSTM on a run (module docstring); returns a :class:`jaxsoft.learn._train.TrainResult`."""
-    from ._train import TrainConfig, TrainResult, _error_pct, split_bounds
+    from ._split import TrainConfig, TrainResult, _error_pct, split_bounds
 
     if not config.streaming:
         raise ConfigError(f"train_streaming_lstm needs a streaming config, got {config.label}")

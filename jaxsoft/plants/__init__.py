@@ -24,6 +24,7 @@ from ._pneumatic import PlantState as PlantState
 from ._pneumatic import chamber_commands as chamber_commands
 from ._registry import PlantEntry as PlantEntry
 from ._registry import Population as Population
+from ._registry import PopulationSpec as PopulationSpec
 from ._registry import plant_entry as plant_entry
 from ._registry import plant_names as plant_names
 from ._registry import register_plant as register_plant

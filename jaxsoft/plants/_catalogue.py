@@ -14,16 +14,16 @@ from .._errors import ConfigError
 from ._arm import ARM_WORKSPACE_RAD, SoftArm, arm_params, arm_trajectory
 from ._memory_figures import scale_memory
 from ._pneumatic import FourChamberRobot
-from ._registry import PlantEntry, Population, register_plant
+from ._registry import PlantEntry, Population, PopulationSpec, register_plant
 from ._robots import WORKSPACE_HALF_SIDE_MM, WORKSPACE_MM, arm_grid, named_robots, sample_variants
 from ._trajectories import TRAJECTORY_NAMES, trajectory
 
 
-def _four_chamber_population(config) -> Population:
+def _four_chamber_population(config: PopulationSpec) -> Population:
     """Named robots first (``config.robots``), then ``config.variants`` beta-like variants; with
     ``config.memory_scales`` that population once per memory strength (groups ``m=0.5``, ...)."""
     base = _four_chamber_robots(config)
-    scales = tuple(getattr(config, "memory_scales", ()) or ())
+    scales = tuple(config.memory_scales)
     if not scales:
         return base
     parts = [jax.tree_util.tree_map(np.asarray, scale_memory(base.params, m)) for m in scales]
@@ -33,7 +33,7 @@ def _four_chamber_population(config) -> Population:
     return Population(params, names, groups)
 
 
-def _four_chamber_robots(config) -> Population:
+def _four_chamber_robots(config: PopulationSpec) -> Population:
     parts, names, groups = [], [], []
     if config.robots:
         parts.append(named_robots(list(config.robots)))
@@ -47,23 +47,23 @@ def _four_chamber_robots(config) -> Population:
     return Population(params, tuple(names), tuple(groups))
 
 
-def _check_four_chamber_robots(config) -> None:
+def _check_four_chamber_robots(config: PopulationSpec) -> None:
     if config.arm_e_pa or config.arm_nu:
-        raise ConfigError("sweep config field 'arm_e_pa' must be empty for the four-chamber plant (E and nu "
+        raise ConfigError("population field 'arm_e_pa' must be empty for the four-chamber plant (E and nu "
                           f"are arm parameters), got {config.arm_e_pa!r}")
     if not config.robots and config.variants == 0:
         raise ConfigError("the sweep has no robots: give --variants N (N >= 1) and/or --robots NAME,... "
                           "(zero variants is not a sweep)")
 
 
-def _quasi_static_check(config) -> None:
+def _quasi_static_check(config: PopulationSpec) -> None:
     _check_four_chamber_robots(config)
-    if getattr(config, "memory_scales", ()):
+    if config.memory_scales:
         raise ConfigError("memory_scales need the memory plant (four_chamber); the quasi-static plant has no "
                           "creep or hysteresis to scale")
 
 
-def _arm_population(config) -> Population:
+def _arm_population(config: PopulationSpec) -> Population:
     """The (E, nu) grid (E-major), or ``config.variants`` arms drawn uniformly from the ranges."""
     if config.arm_sampling == "grid":
         params, ee, nn = arm_grid(config.arm_e_pa, config.arm_nu)
@@ -79,11 +79,11 @@ def _arm_population(config) -> Population:
     return Population(params, names, ("arm",) * len(names))
 
 
-def _arm_check(config) -> None:
+def _arm_check(config: PopulationSpec) -> None:
     def err(field, allowed, value):
-        raise ConfigError(f"sweep config field '{field}' must be {allowed}, got {value!r}")
+        raise ConfigError(f"population field '{field}' must be {allowed}, got {value!r}")
 
-    if getattr(config, "memory_scales", ()):
+    if config.memory_scales:
         err("memory_scales", "empty for the arm (it has no memory model)", config.memory_scales)
     if config.robots:
         err("robots", "empty for the arm (named robots are four-chamber robots)", config.robots)

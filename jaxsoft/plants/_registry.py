@@ -33,6 +33,36 @@ class Population:
 
 
 @dataclasses.dataclass(frozen=True)
+class PopulationSpec:
+    """Which robots of a plant a study runs: what a plant entry's ``population`` and ``check_config`` read.
+
+    Attributes:
+        robots: named robots (``alpha0`` ... ``beta3``; four-chamber plants only).
+        variants: robots drawn around the mold (four-chamber), or arms drawn from the E x nu box.
+        variant_seed, spread: the sampler's seed and relative spread (``None``: the mold's).
+        memory_scales: memory strengths applied to every robot (``jaxsoft.scale_memory``); empty: as they are.
+        arm_e_pa, arm_nu: the arm's grid values, or ``(low, high)`` ranges with ``arm_sampling="uniform"``.
+        arm_sampling: ``"grid"`` (every pair, E-major) or ``"uniform"``.
+    """
+
+    robots: tuple[str, ...] = ()
+    variants: int = 0
+    variant_seed: int = 0
+    spread: float | None = None
+    memory_scales: tuple[float, ...] = ()
+    arm_e_pa: tuple = ()
+    arm_nu: tuple = ()
+    arm_sampling: str = "grid"
+
+    @classmethod
+    def of(cls, config: Any) -> PopulationSpec:
+        """The population fields of a study configuration that has them (the fields it lacks keep their
+        defaults), so a study hands the plant layer this small type instead of its whole configuration."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        return cls(**{n: getattr(config, n) for n in names if hasattr(config, n)})
+
+
+@dataclasses.dataclass(frozen=True)
 class PlantEntry:
     """How a study uses one plant.
 
@@ -46,9 +76,9 @@ class PlantEntry:
         position_scale: the kinematics controller's default position scale (observation units).
         trajectories: names of its tracking targets.
         targets: ``targets(name, n_targets) -> (n_targets, obs_dim)`` array.
-        population: ``population(config) -> Population`` from a study configuration (duck-typed: it
-            reads the fields the plant needs, e.g. ``robots``, ``variants``, ``arm_e_pa``).
-        check_config: raises ``ConfigError`` for configuration fields that do not fit this plant.
+        population: ``population(spec: PopulationSpec) -> Population``.
+        check_config: ``check_config(spec: PopulationSpec)`` raises ``ConfigError`` for population fields
+            that do not fit this plant.
     """
 
     name: str
@@ -61,8 +91,8 @@ class PlantEntry:
     position_scale: float
     trajectories: tuple[str, ...]
     targets: Callable[[str, int], np.ndarray]
-    population: Callable[[Any], Population]
-    check_config: Callable[[Any], None] = lambda config: None
+    population: Callable[[PopulationSpec], Population]
+    check_config: Callable[[PopulationSpec], None] = lambda spec: None
 
     def target_array(self, names, n_targets: int) -> np.ndarray:
         """``(len(names), n_targets, obs_dim)`` float32 targets; raises ``ConfigError`` for unknown names."""

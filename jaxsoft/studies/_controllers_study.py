@@ -41,14 +41,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
+from ._cc_baseline import alpha0_dataset as alpha0_dataset
+from ._cc_baseline import identify_cc as identify_cc
+from ._paper import ALPHAS, BETAS, paper_w
 
 __all__ = ["ControllersStudyConfig", "run_controllers_study", "combine_controllers_results", "alpha0_dataset",
            "identify_cc", "SECTIONS"]
 
-ALPHAS = ("alpha1", "alpha2", "alpha3")
-BETAS = ("beta1", "beta2", "beta3")
 GROUPS = {"alpha0": ("alpha0",), "alpha*": ALPHAS, "beta*": BETAS}
-BETA3_W = 0.5
 SECTIONS = ("table", "window", "rate", "cost")
 #: Rows of the table (and of the cost section), in order.
 ROWS = ("LSTM", "GRU", "K", "Jacobian", "ARX", "Hybrid LSTM+K", "Hybrid LSTM+Jacobian", "Hybrid LSTM+ARX",
@@ -156,27 +156,6 @@ def _log(msg: str) -> None:
 # --- building blocks ---------------------------------------------------------------------------------
 
 
-def alpha0_dataset(plant, seed: int, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(positions (T + 1, 2) mm, actions (T, 2))``: alpha0's random-actuation run on ``plant`` (a
-    ``FourChamberRobot``) with ``PRNGKey(seed)``, the data the study trains its networks and identifies
-    the CC on."""
-    from ..learn._collect import collect
-    from ..plants._robots import named_robot
-
-    actions, positions = collect(plant, named_robot("alpha0"), jax.random.PRNGKey(seed), n_samples)
-    return np.asarray(positions), np.asarray(actions)
-
-
-def identify_cc(plant, positions, actions, *, steps: int, seed: int, log: Callable[[str], None] | None = _log):
-    """The CC baseline identified on alpha0's run ``(positions, actions)`` and its integral gain chosen on
-    alpha0 in ``plant`` (``build_pneumatic_cc``): ``((controller, params), info)``. The one path by which
-    the study and ``jaxsoft sweep --controller cc`` obtain the CC."""
-    from ..controllers._cc_pneumatic import build_pneumatic_cc
-
-    return build_pneumatic_cc(positions, actions, period_s=float(plant.period_s), steps=int(steps), seed=int(seed),
-                              plant=plant, log=log)
-
-
 def _train(c: ControllersStudyConfig, label: str, positions, actions):
     from ..controllers._lstm import LSTMConfig
     from ..learn._train import TrainConfig, train_lstm
@@ -191,27 +170,27 @@ def _train(c: ControllersStudyConfig, label: str, positions, actions):
 def kinematics(fit: str, history: int = 5):
     """``(controller, params)`` of K with one of the fits ``KFITS`` and ``history`` pairs."""
     from ..controllers._kinematics import KinematicsController
+    from ..plants._robots import WORKSPACE_HALF_SIDE_MM
 
     if fit not in KFITS:
         raise ConfigError(f"unknown K fit {fit!r}; allowed: {', '.join(KFITS)}")
     ctrl = KinematicsController(history=int(history), solver="ridge" if fit == "ridge" else "iterative")
-    return ctrl, ctrl.default_params(units="mm" if fit == "paper (mm)" else "normalised")
+    return ctrl, ctrl.default_params(WORKSPACE_HALF_SIDE_MM, units="mm" if fit == "paper (mm)" else "normalised")
+
+
+#: The study's labels of the online controllers and their registry names.
+ONLINE = {"K": "kinematics", "Jacobian": "jacobian", "ARX": "arx"}
 
 
 def online_controller(name: str):
-    """``(controller, params)`` of an online controller by name (``K``, ``Jacobian``, ``ARX``)."""
-    from ..controllers._arx import ARXController
-    from ..controllers._jacobian import JacobianController
+    """``(controller, params)`` of an online controller by its label in this study (``K``, ``Jacobian``,
+    ``ARX``), built by the controller registry for the four-chamber robot."""
+    from ..controllers._registry import BuildSpec, build_controller
+    from ..plants._robots import WORKSPACE_HALF_SIDE_MM
 
-    if name == "K":
-        return kinematics("normalised")
-    if name == "Jacobian":
-        c = JacobianController()
-        return c, c.default_params()
-    if name == "ARX":
-        c = ARXController()
-        return c, c.default_params()
-    raise ConfigError(f"unknown online controller {name!r}; allowed: K, Jacobian, ARX")
+    if name not in ONLINE:
+        raise ConfigError(f"unknown online controller {name!r}; allowed: {', '.join(ONLINE)}")
+    return build_controller(ONLINE[name], BuildSpec(pos_scale=WORKSPACE_HALF_SIDE_MM))
 
 
 def _hybrid(offline, online, w=0.1):
@@ -222,16 +201,12 @@ def _hybrid(offline, online, w=0.1):
     return HybridController(LSTMController(cfg), on_ctrl), hybrid_params(net_params, on_params, w)
 
 
-def _robot_w(robot: str) -> float:
-    return BETA3_W if robot == "beta3" else 0.1
-
-
 def _keys(seed: int, specs: list[dict]):
+    from ..loop._engine import run_keys
     from ..plants._robots import ROBOT_NAMES
 
-    base = jax.random.PRNGKey(seed + 7919)
-    return jnp.stack([jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(
-        base, ROBOT_NAMES.index(s["robot"])), s["trial"]), {"A": 0, "B": 1}[s["traj"]]) for s in specs])
+    return run_keys(jax.random.PRNGKey(seed + 7919), [ROBOT_NAMES.index(s["robot"]) for s in specs],
+                    [s["trial"] for s in specs], [{"A": 0, "B": 1}[s["traj"]] for s in specs])
 
 
 def _closed_loops(c: ControllersStudyConfig, model: str, ctrl, params, specs: list[dict], period_s: float, label: str,
@@ -243,7 +218,7 @@ def _closed_loops(c: ControllersStudyConfig, model: str, ctrl, params, specs: li
     network's weights); ``None``: ``params`` shared by every run.
     """
     from ..controllers._hybrid import HybridParams
-    from ..loop._closed_loop import closed_loop_batch
+    from ..loop._engine import run_grid
     from ..loop._metrics import step_errors_pct
     from ..plants._pneumatic import FourChamberRobot
     from ..plants._robots import named_robots
@@ -263,8 +238,8 @@ def _closed_loops(c: ControllersStudyConfig, model: str, ctrl, params, specs: li
         else:
             run_params, axes = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *stacked), 0
     t0 = time.perf_counter()
-    res = closed_loop_batch(FourChamberRobot(period_s=period_s, model=model), ctrl, robots, run_params, targets,
-                            _keys(c.seed, specs), ctrl_axes=axes, chunk=len(specs))
+    res = run_grid(FourChamberRobot(period_s=period_s, model=model), ctrl, robots, run_params, targets,
+                   _keys(c.seed, specs), ctrl_axes=axes, chunk=len(specs))
     _log(f"[{model}] {label}: {len(specs)} runs x {c.n_targets} ticks at {period_s:g} s in {time.perf_counter() - t0:.1f} s")
     return step_errors_pct(res.positions, targets), np.asarray(res.actions)
 
@@ -288,9 +263,9 @@ def _grouped(specs, errors, groups=GROUPS) -> dict:
     return out
 
 
-def _with_robot_w(params):
+def _with_paper_w(params):
     """Per-run hybrid parameters with the paper's w (0.5 for beta3, 0.1 otherwise)."""
-    return lambda s: params._replace(w=jnp.asarray(_robot_w(s["robot"]), jnp.float32))
+    return lambda s: params._replace(w=jnp.asarray(paper_w(s["robot"]), jnp.float32))
 
 
 # --- the sections ------------------------------------------------------------------------------------
@@ -319,7 +294,7 @@ def _section_table(c, model, controllers) -> dict:
     specs = _specs(c, ("alpha0",) + ALPHAS + BETAS)
     rows = {}
     for name, (ctrl, params) in controllers.items():
-        per_run = _with_robot_w(params) if name.startswith("Hybrid") else None
+        per_run = _with_paper_w(params) if name.startswith("Hybrid") else None
         errors, _ = _closed_loops(c, model, ctrl, params, specs, c.period_s, f"table: {name}", per_run)
         rows[name] = _grouped(specs, errors)
     return {"rows": rows, "columns": [f"{g} {t}" for g in GROUPS for t in "AB"],
@@ -340,7 +315,7 @@ def _section_window(c, model, nets) -> dict:
             ctrl, hp = _hybrid(nets["LSTM"], kinematics(solver_fits[0], window))
             for fit in solver_fits:
                 _, kp = kinematics(fit, window)
-                per_run = lambda s, kp=kp, hp=hp: hp._replace(online=kp, w=jnp.asarray(_robot_w(s["robot"]), jnp.float32),  # noqa: E731
+                per_run = lambda s, kp=kp, hp=hp: hp._replace(online=kp, w=jnp.asarray(paper_w(s["robot"]), jnp.float32),  # noqa: E731
                                                        switch_step=jnp.asarray(s.get("switch", NEVER), jnp.int32))
                 errors, actions = _closed_loops(c, model, ctrl, hp, specs + sw_specs, c.period_s,
                                                 f"window study: {fit}, {window} pairs", per_run)
@@ -374,7 +349,7 @@ def _section_rate(c, model, nets) -> dict:
     for name in ("K", "Jacobian"):
         for hybrid in (False, True):
             ctrl, params = _hybrid(nets["LSTM"], online_controller(name)) if hybrid else online_controller(name)
-            per_run = _with_robot_w(params) if hybrid else None
+            per_run = _with_paper_w(params) if hybrid else None
             label = f"Hybrid LSTM+{name}" if hybrid else name
             for rate, period in c.rates:
                 errors, actions = _closed_loops(c, model, ctrl, params, specs, float(period),
@@ -492,7 +467,7 @@ def _one_model(c: ControllersStudyConfig, model: str, dataset, lstm, checkpoint_
         source = "given"
     nets, networks = _networks(c, model, positions, actions, lstm, checkpoint_dir)
     cc, cc_info = identify_cc(FourChamberRobot(period_s=c.period_s, model=model), positions, actions,
-                              steps=c.cc_steps, seed=c.seed)
+                              steps=c.cc_steps, seed=c.seed, log=_log)
     controllers = _controllers(c, nets, cc)
     rec = {"dataset": {"n_samples": int(actions.shape[0]), "source": source}, "networks": networks, "cc": cc_info}
     if "table" in c.sections:

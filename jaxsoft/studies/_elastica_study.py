@@ -37,7 +37,7 @@ import numpy as np
 from .._errors import ConfigError
 from ..controllers._lstm import LSTMConfig
 from ..plants._arm import ARM_WORKSPACE_RAD, arm_params
-from ._parallel import parallel_map
+from .._parallel import parallel_map
 
 __all__ = ["ElasticaStudyConfig", "run_elastica_study", "elastica_available", "STUDY_CONTROLLERS"]
 
@@ -161,13 +161,13 @@ def rod_closed_loops(e_pa: float, nu: float, seed: int, targets: np.ndarray, spe
     """Each controller of ``specs`` on one rod along ``targets (T, 1)``, the same actuation noise (``seed``)
     for each. Returns ``{name: {"tips": [...], "actions": [...]}}`` (rad, action). Runs in a worker."""
     from ..plants._elastica import ElasticaArm
-    from ._elastica import _run_closed_loop
+    from ._elastica_check import run_rod_closed_loop
 
     rod = ElasticaArm(arm_params(e_pa, nu), n_elements=n_elements, safety=safety, seed=seed)
     out = {}
     for spec in specs:
         try:
-            tips, actions = _run_closed_loop(_build_host(spec), rod.reset, rod.step, np.asarray(targets))
+            tips, actions = run_rod_closed_loop(_build_host(spec), rod.reset, rod.step, np.asarray(targets))
         except FloatingPointError:  # the rod diverged: a run of NaN, left out of the figures as diverged
             tips, actions = np.full((len(targets), 1), np.nan), np.full((len(targets), 1), np.nan)
         out[spec["name"]] = {"tips": tips[:, 0].tolist(), "actions": actions[:, 0].tolist()}

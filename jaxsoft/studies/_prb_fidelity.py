@@ -21,7 +21,7 @@ The fitted damping rates are what the arm's damping is chosen from (``docs/elast
 damped at ``ArmParams.damping_rate`` (an assumption about the material, 2.8 1/s), and the question the fit
 answers is which PRB damping reproduces a rod damped so.
 
-Rods run in worker processes (:func:`jaxsoft.studies._parallel.parallel_map`); the fits run in this one.
+Rods run in worker processes (:func:`jaxsoft._parallel.parallel_map`); the fits run in this one.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 
 from ..plants._arm import ARM_WORKSPACE_RAD, SoftArm, arm_params
 from ..plants._robots import ARM_E_PA, ARM_NU
-from ._parallel import parallel_map
+from .._parallel import parallel_map
 
 __all__ = ["FidelityConfig", "prb_fidelity", "rod_tip_response", "torque_sequence", "prb_sampled_response"]
 
@@ -228,7 +228,7 @@ def prb_fidelity(config: FidelityConfig | None = None, *, progress: bool = False
     rod_fit, rod_test = np.stack(rods[:n]), np.stack(rods[n:])
     t_rods = time.perf_counter() - t0
 
-    from ._elastica import prb_substeps
+    from ._elastica_check import prb_substeps
 
     samples = round(1.0 / cfg.sample_s)
     params = arm_params(jnp.asarray(ee), jnp.asarray(nn), actuation_noise=0.0, sensor_noise_rad=0.0)

@@ -230,7 +230,7 @@ def _plot(path: Path, targets, runs: dict, e_pa, nu) -> Path:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from ._plots import BAND_COLOR, DESIRED_COLOR, REAL_COLOR, save_figure
+    from .._plots import BAND_COLOR, DESIRED_COLOR, REAL_COLOR, save_figure
 
     n = len(runs) + 1
     fig, axes = plt.subplots(1, n, figsize=(3.0 * n, 2.8))

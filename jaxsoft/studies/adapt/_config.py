@@ -20,7 +20,7 @@ from ...controllers._factory import make_hybrid
 from ...controllers._hybrid import NEVER, HybridController, HybridParams
 from ...loop._closed_loop import closed_loop_batch
 from ...loop._metrics import tracking_errors_pct
-from ...plants._registry import plant_entry
+from ...plants._registry import PopulationSpec, plant_entry
 from ...plants._robots import ROBOT_NAMES
 
 
@@ -61,8 +61,10 @@ class AdaptConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < (0 if name in ("variants", "grad_variants") else 1):
                 raise ConfigError(f"adapt config field '{name}' must be a positive integer, got {v!r}")
-        if not self.weights or any(not (0.0 <= w <= 1.0) for w in self.weights):
-            raise ConfigError(f"adapt config field 'weights' must be values in [0, 1], got {self.weights!r}")
+        from ...controllers._registry import valid_w
+
+        if not valid_w(self.weights):
+            raise ConfigError(f"adapt config field 'weights' must be distinct values in [0, 1], got {self.weights!r}")
         for r in self.robots:
             if r not in ROBOT_NAMES:
                 raise ConfigError(f"adapt config: unknown robot {r!r}; known robots: {', '.join(ROBOT_NAMES)}")
@@ -106,7 +108,7 @@ def _setup(config: AdaptConfig, lstm_cfg, lstm_params) -> _Setup:
     kin = KinematicsController(obs_dim=entry.obs_dim, act_dim=entry.act_dim, solver=config.solver)
     kp = kin.default_params(pos_scale=entry.position_scale)
     hybrid, _ = make_hybrid(lstm_cfg, lstm_params, kinematics=kin, kinematics_params=kp)
-    pop = entry.population(config)
+    pop = entry.population(PopulationSpec.of(config))
     # the evaluation's batch (the fixed grid, the adaptive hybrid, the LSTM alone unless w = 0 is on the grid)
     n_eval = (len(config.weights) + 1 + (0.0 not in config.weights)) * len(pop.names) \
         * len(config.trajectories) * config.trials
@@ -117,10 +119,10 @@ def _setup(config: AdaptConfig, lstm_cfg, lstm_params) -> _Setup:
 
 def _keys(seed: int, n_robots: int, n_traj: int, n_trials: int) -> np.ndarray:
     """``(R, NT, NR, 2)`` plant-noise keys: one per robot x trajectory x trial, shared by every controller."""
-    base = jax.random.PRNGKey(seed)
-    f = lambda r, j, k: jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(base, r), j), k)
+    from ...loop._engine import run_keys
+
     r, j, k = np.meshgrid(np.arange(n_robots), np.arange(n_traj), np.arange(n_trials), indexing="ij")
-    return np.asarray(jax.vmap(f)(r.ravel(), j.ravel(), k.ravel())).reshape(n_robots, n_traj, n_trials, 2)
+    return run_keys(jax.random.PRNGKey(seed), r.ravel(), k.ravel(), j.ravel()).reshape(n_robots, n_traj, n_trials, 2)
 
 
 def _run_grid(s: _Setup, controller, ctrl_params, ctrl_axes, robot_idx, n_ctrl: int, keys, chunk, progress,

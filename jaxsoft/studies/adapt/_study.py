@@ -70,7 +70,7 @@ def run_adapt_study(config: AdaptConfig, lstm_cfg, lstm_params, *, parts=("eval"
 
 def plot_w_trace(result: dict, path) -> str:
     """Figure of ``w_t`` over the traced run (top) next to its step error (bottom); writes a PNG, returns its path."""
-    from .._plots import _plt
+    from ..._plots import _plt
 
     plt = _plt()
     tr = result["w_trace"]

@@ -57,7 +57,9 @@ from ._closed_loops import _stage_table2, _stage_table3, _stage_table4
 from ._report import _report, _results_json
 from ._run import _json_default, _Run
 from ._config import ARM_STAGES as ARM_STAGES
+from ._config import BEYOND_COMMANDS as BEYOND_COMMANDS
 from ._config import BEYOND_STAGES as BEYOND_STAGES
+from ._config import PAPER_STAGES as PAPER_STAGES
 from ._config import MAIN_MODEL_ONLY_STAGES as MAIN_MODEL_ONLY_STAGES
 from ._stages import (
     _stage_adapt,
@@ -70,7 +72,7 @@ from ._stages import (
     _stage_train,
 )
 
-__all__ = ["PAPER", "STAGES", "STUDY_STAGES", "ReproduceConfig", "reproduce"]
+__all__ = ["PAPER", "PAPER_STAGES", "STAGES", "STUDY_STAGES", "ReproduceConfig", "reproduce"]
 
 STUDY_STAGES = {
     "fig5b": ("fig5b",),
@@ -105,7 +107,7 @@ def reproduce(
     out: str | os.PathLike = "results",
     config: ReproduceConfig | None = None,
     *,
-    stages: tuple = STAGES,
+    stages: tuple = PAPER_STAGES,
     force: bool = False,
     log: Callable[[str], None] | None = None,
 ) -> dict:
@@ -114,7 +116,8 @@ def reproduce(
     Args:
         out: output folder.
         config: :class:`ReproduceConfig` (default: the full run).
-        stages: which stages to run (dependencies must be cached or included).
+        stages: which stages to run (dependencies must be cached or included); default the paper's
+            experiments (``PAPER_STAGES``), ``STAGES`` for every stage beyond them as well.
         force: recompute stages even when cached.
         log: progress sink (default: print to stderr).
     Returns:
@@ -148,6 +151,16 @@ def reproduce(
     main = config.plant_models[0]
     res_json = _results_json(by_model[main], flat_timing, config, by_model=by_model)
     res_json["plant_models"] = list(config.plant_models)
+    res_json["stage_times_s"] = {k: {"wall_s": round(v["wall_s"], 2),
+                                     "cpu_s": None if v.get("cpu_s") is None else round(v["cpu_s"], 2),
+                                     "cached": v["cached"]} for k, v in timing["stages"].items()}
+    ran = {name.rpartition("/")[2] for name in timing["stages"]}
+    res_json["not_run"] = {s: BEYOND_COMMANDS[s] for s in BEYOND_COMMANDS if s not in ran}
+    others = [m for m in ("memory", "quasi_static") if m not in config.plant_models]
+    if others:
+        res_json["not_run"]["plant_models"] = ("jaxsoft reproduce --plant-models "
+                                               + ",".join(list(config.plant_models) + others))
+    timing["not_run"] = res_json["not_run"]
     res_json["plants"] = {m: {k: v for k, v in _results_json(r, {}, config).items()
                               if k in ("table1", "table2", "table3", "table4", "fig5b")}
                           for m, r in by_model.items()}

@@ -9,16 +9,18 @@ import time
 import numpy as np
 
 from ..._io import atomic_write_text
-from ._config import ALPHAS, BETA3_W, BETAS, SWITCH_STEPS, ReproduceConfig
+from .._paper import paper_w
+from ._config import ALPHAS, BETAS, SWITCH_STEPS, ReproduceConfig
 from ._run import _ms, _Run
 from ._stages import _dataset, _lstm
 
 
 def _controller(run: _Run):
     from ...controllers._factory import make_hybrid
+    from ...plants._robots import WORKSPACE_HALF_SIDE_MM
 
     cfg, params = _lstm(run)
-    ctrl, hp = make_hybrid(cfg, params)
+    ctrl, hp = make_hybrid(cfg, params, pos_scale=WORKSPACE_HALF_SIDE_MM)
     return ctrl, hp.offline, hp.online
 
 
@@ -28,41 +30,34 @@ def _run_batch(run: _Run, specs: list[dict], period_s: float, label: str) -> dic
     import jax
     import jax.numpy as jnp
 
-    from ...loop._closed_loop import closed_loop_batch
     from ...controllers._hybrid import NEVER, HybridParams, hybrid_params
+    from ...loop._engine import run_grid, run_keys
     from ...plants._robots import ROBOT_NAMES, named_robots
     from ...plants._trajectories import trajectory
 
     ctrl, lstm_params, kin_params = _controller(run)
     n = len(specs)
-    t_max = max(s["n_targets"] for s in specs)
-    targets = np.zeros((n, t_max, 2), np.float32)
-    for i, s in enumerate(specs):
-        tg = trajectory(s["traj"], s["n_targets"])
-        targets[i, : len(tg)] = tg
-        targets[i, len(tg):] = tg[-1]  # padding after the last target (ignored by the metrics)
+    targets = [trajectory(s["traj"], s["n_targets"]) for s in specs]
     robots = named_robots([s["robot"] for s in specs])
     w = jnp.asarray([s["w"] for s in specs], jnp.float32)
     switch = jnp.asarray([NEVER if s["switch"] is None else s["switch"] for s in specs], jnp.int32)
     params = hybrid_params(lstm_params, kin_params, w, switch)
     axes = HybridParams(None, None, 0, 0)
-    base = jax.random.PRNGKey(run.config.seed)
-    keys = jnp.stack([
-        jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(base, 1000 + ROBOT_NAMES.index(s["robot"])),
-                                              s["trial"]), {"A": 0, "B": 1}[s["traj"]] * 1000 + s["n_targets"])
-        for s in specs
-    ])
+    keys = run_keys(jax.random.PRNGKey(run.config.seed),
+                    [1000 + ROBOT_NAMES.index(s["robot"]) for s in specs], [s["trial"] for s in specs],
+                    [{"A": 0, "B": 1}[s["traj"]] * 1000 + s["n_targets"] for s in specs])
     n_chunks = max(1, math.ceil(n / run.config.chunk))
     chunk = math.ceil(n / n_chunks)
+    t_max = max(s["n_targets"] for s in specs)
     t0 = time.perf_counter()
 
     def progress(done, total):
         run.log(f"    {label}: {done}/{total} runs ({t_max} ticks at {period_s:g} s) {time.perf_counter() - t0:.0f} s")
 
-    res = closed_loop_batch(run.plant(period_s), ctrl, robots, params, targets, keys,
-                            ctrl_axes=axes, chunk=chunk, progress=progress)
+    res = run_grid(run.plant(period_s), ctrl, robots, params, targets, keys, ctrl_axes=axes, chunk=chunk,
+                   progress=progress)
     return {"positions": res.positions, "true_positions": res.true_positions, "actions": res.actions,
-            "targets": targets, "n_targets": np.asarray([s["n_targets"] for s in specs])}
+            "targets": res.targets, "n_targets": res.n_targets}
 
 
 def _specs_table2(c: ReproduceConfig) -> list[dict]:
@@ -75,13 +70,13 @@ def _specs_table2(c: ReproduceConfig) -> list[dict]:
             for r in ALPHAS + BETAS:
                 add(r, 0.0, "table2")
                 add(r, 0.1, "table2")
-            add("beta3", BETA3_W, "table2")
+            add("beta3", paper_w("beta3"), "table2")
             if traj == "B":
                 for sw in SWITCH_STEPS:
                     add("alpha1", 0.1, "table4", sw)
             for n_t in c.table3_targets:
                 for r in ALPHAS + BETAS:
-                    specs.append(dict(robot=r, w=BETA3_W if r == "beta3" else 0.1, switch=None, traj=traj,
+                    specs.append(dict(robot=r, w=paper_w(r), switch=None, traj=traj,
                                       n_targets=n_t, trial=trial, group="table3"))
     return specs
 
@@ -110,10 +105,6 @@ def _group_stats(arrays, specs, **match) -> dict:
     return summarise(_errors(arrays, idx))
 
 
-def _hybrid_w(robot: str) -> float:
-    return BETA3_W if robot == "beta3" else 0.1
-
-
 def _stage_table2(run: _Run) -> dict:
     c = run.config
     specs = _specs_table2(c)
@@ -132,13 +123,13 @@ def _stage_table2(run: _Run) -> dict:
         }
         from ...loop._metrics import summarise
 
-        hyb_idx = np.concatenate([_select(specs, robot=r, w=_hybrid_w(r), **sel) for r in BETAS])
+        hyb_idx = np.concatenate([_select(specs, robot=r, w=paper_w(r), **sel) for r in BETAS])
         rows["beta*-Hybrid"] = summarise(_errors(arrays, hyb_idx))
         rows["beta*-Hybrid (w=0.1)"] = _group_stats(arrays, specs, robot=BETAS, w=0.1, **sel)
         for name, st in rows.items():
             t2.setdefault(name, {})[traj] = st
         for r in ("alpha0",) + ALPHAS + BETAS:
-            ws = [0.0] if r == "alpha0" else [0.0, 0.1] + ([BETA3_W] if r == "beta3" else [])
+            ws = [0.0] if r == "alpha0" else [0.0, 0.1] + ([paper_w(r)] if paper_w(r) != 0.1 else [])
             for w in ws:
                 key = f"{r}-{'LSTM' if w == 0 else f'Hybrid w={w:g}'}"
                 per_robot.setdefault(key, {})[traj] = _group_stats(arrays, specs, robot=r, w=w, **sel)
@@ -155,7 +146,7 @@ def _kinematics_diagnostics(run, specs, arrays) -> dict:
     for r in ALPHAS + BETAS:
         for traj in ("A", "B"):
             i_l = _select(specs, robot=r, w=0.0, traj=traj, group="table2")
-            i_h = _select(specs, robot=r, w=_hybrid_w(r), traj=traj, group="table2")
+            i_h = _select(specs, robot=r, w=paper_w(r), traj=traj, group="table2")
             n_t = int(arrays["n_targets"][i_l[0]])
             d_l = arrays["positions"][i_l, :n_t] - arrays["targets"][i_l, :n_t]
             d_h = arrays["positions"][i_h, :n_t] - arrays["targets"][i_h, :n_t]
@@ -181,12 +172,12 @@ def _trials(arrays, specs, **match):
 
 
 def _plot_table2(run: _Run, specs, arrays) -> None:
-    from .._plots import plot_tracking_grid, plot_trajectories
+    from ..._plots import plot_tracking_grid, plot_trajectories
     from ...plants._trajectories import trajectory
 
     ws = _workspace_points(run)
     plot_trajectories(run.fig_dir / "trajectories.png", {n: trajectory(n, run.config.n_targets) for n in "AB"}, ws)
-    for ctrl_name, w_of in (("lstm", lambda r: 0.0), ("hybrid", _hybrid_w)):
+    for ctrl_name, w_of in (("lstm", lambda r: 0.0), ("hybrid", paper_w)):
         panels = []
         for traj in ("A", "B"):
             for r in ("alpha0",) + ALPHAS + BETAS:
@@ -208,14 +199,14 @@ def _period_arrays(run: _Run):
 
 def _stage_table3(run: _Run) -> dict:
     from ...loop._metrics import summarise
-    from .._plots import plot_tracking_grid
+    from ..._plots import plot_tracking_grid
 
     c = run.config
     rows: dict[str, dict] = {}
     panels = []
     ws = _workspace_points(run)
     for label, period in c.table3_periods_s:
-        specs = [dict(robot=r, w=_hybrid_w(r), switch=None, traj=traj, n_targets=c.n_targets, trial=trial)
+        specs = [dict(robot=r, w=paper_w(r), switch=None, traj=traj, n_targets=c.n_targets, trial=trial)
                  for traj in ("A", "B") for trial in range(c.trials) for r in ALPHAS + BETAS]
         arrays = _run_batch(run, specs, period, f"Table 3 at {period:g} s")
         run.save_arrays(f"runs_{label}", **arrays)
@@ -239,7 +230,7 @@ def _stage_table3(run: _Run) -> dict:
 
 
 def _stage_table4(run: _Run) -> dict:
-    from .._plots import plot_switch
+    from ..._plots import plot_switch
 
     specs, arrays = _period_arrays(run)
     rows = {}

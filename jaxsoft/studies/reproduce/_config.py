@@ -7,6 +7,11 @@ import dataclasses
 import hashlib
 import json
 
+from .._paper import ALPHAS as ALPHAS
+from .._paper import BETA3_W as BETA3_W
+from .._paper import BETAS as BETAS
+from .._paper import SWITCH_STEPS as SWITCH_STEPS
+
 STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "elastica_study",
           "controllers", "adapt")
 #: Stages of the 1-DOF arm (no four-chamber plant model).
@@ -14,13 +19,16 @@ ARM_STAGES = ("sim_study", "elastica_study")
 #: Stages beyond the paper: not in ``--quick`` (their own commands, ``jaxsoft controllers --quick`` and
 #: ``jaxsoft adapt --quick``, have quick modes).
 BEYOND_STAGES = ("controllers", "adapt")
+#: The paper's experiments: what ``jaxsoft reproduce`` runs unless ``--beyond`` asks for the rest.
+PAPER_STAGES = tuple(s for s in STAGES if s not in BEYOND_STAGES + ("elastica_study",))
+#: The command that runs each stage beyond the paper's experiments (the report names it when it did not run).
+BEYOND_COMMANDS = {"controllers": "jaxsoft reproduce --beyond (or jaxsoft controllers)",
+                   "adapt": "jaxsoft reproduce --beyond (or jaxsoft adapt)",
+                   "elastica_study": 'pip install -e ".[elastica]" && jaxsoft reproduce --beyond '
+                                     "(or jaxsoft elastica-study)"}
 #: Stages run on the main plant model only: the arm's studies (no plant model) and the adaptive study. ``controllers`` runs on every model, each with that model's dataset and LSTM.
 MAIN_MODEL_ONLY_STAGES = ARM_STAGES + ("adapt",)
 
-ALPHAS = ("alpha1", "alpha2", "alpha3")
-BETAS = ("beta1", "beta2", "beta3")
-SWITCH_STEPS = (100, 200, 300, 350)
-BETA3_W = 0.5
 
 #: The paper's figures (percent of the working space; Fig. 5B in mm).
 PAPER = {
@@ -72,7 +80,8 @@ class ReproduceConfig:
         chunk: most runs per compiled closed-loop call.
         plant_models: the four-chamber plant models to run every table on (``FourChamberRobot(model=...)``);
             the first is the main one (top-level figures of ``results.json``, ``OUT/``), each other one is
-            reported beside it (``OUT/<model>/``). The simulation study's arm is the same for all.
+            reported beside it (``OUT/<model>/``). The simulation study's arm is the same for all. Default:
+            the default plant alone (``jaxsoft reproduce --plant-models memory,quasi_static`` adds the other).
     """
 
     quick: bool = False
@@ -92,7 +101,7 @@ class ReproduceConfig:
     calib_workspace_samples: int = 20000
     calib_compare_steps: int = 1000
     chunk: int = 64
-    plant_models: tuple = ("memory", "quasi_static")
+    plant_models: tuple = ("memory",)
 
     def __post_init__(self):
         from ..._errors import ConfigError

@@ -467,4 +467,11 @@ def _section_timing(timing: dict) -> list[str]:
           f"end), Python {sys.version.split()[0]}. Cached stages show the wall time of the run that computed "
           "them. The `table2` stage includes every closed loop at the training period (Table 3's 300/500-target "
           "runs and Table 4's runs too).", ""]
+    not_run = timing.get("not_run") or {}
+    if not_run:
+        L += ["## Not run in this invocation", "",
+              "The studies beyond the paper and the other plant model run where a flag asks:", "",
+              "| what | command |", "| --- | --- |"]
+        L += [f"| {name} | `{cmd}` |" for name, cmd in not_run.items()]
+        L.append("")
     return L

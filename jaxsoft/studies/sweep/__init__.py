@@ -7,8 +7,8 @@ space, as :mod:`jaxsoft.loop._metrics` defines it). The network weights are shar
 ``None``), ``w`` is a traced value of :class:`~jaxsoft.controllers._hybrid.HybridParams`, and the variant axis is split
 over every local device (:mod:`jaxsoft.loop._sharding`).
 
-Randomness: the plant-noise key of a run is ``fold_in(fold_in(fold_in(PRNGKey(seed), variant), trajectory),
-trial)`` with the variant's *global* index, so a result never depends on the chunking, the batch size or
+Randomness: the plant-noise key of a run is :func:`jaxsoft.loop.run_key` of ``PRNGKey(seed)``, the variant's
+*global* index, the trial and the trajectory's index, so a result never depends on the chunking, the batch size or
 the number of devices, and every ``w`` of one (variant, trajectory, trial) sees the same noise (common
 random numbers: differences between weights are not blurred by noise).
 
@@ -27,7 +27,7 @@ sweep again resumes after them. A folder written by another configuration is ref
 differing fields.
 
 Modules: ``_config`` (parsing, :class:`SweepConfig`), ``_engine`` (population, controller, the compiled
-batch), ``_store`` (chunks, manifest, resume, :func:`run_sweep`), ``_analysis`` (reading a finished sweep
+batch), ``_store`` (chunks, manifest, resume checks), ``_run`` (:func:`run_sweep`), ``_analysis`` (reading a finished sweep
 back, summaries, plots).
 """
 
@@ -57,8 +57,8 @@ from ._engine import run_keys as run_keys
 from ._engine import sweep_errors as sweep_errors
 from ._engine import sweep_targets as sweep_targets
 from ._engine import _plant as _plant
-from ._store import SweepResult as SweepResult
+from ._run import SweepResult as SweepResult
 from ._store import chunk_done as chunk_done
 from ._store import chunk_paths as chunk_paths
 from ._store import read_manifest as read_manifest
-from ._store import run_sweep as run_sweep
+from ._run import run_sweep as run_sweep

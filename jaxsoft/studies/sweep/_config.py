@@ -7,18 +7,28 @@ import dataclasses
 import hashlib
 import json
 import os
-import re
 
 import numpy as np
 
 from ..._errors import ConfigError, JaxsoftError
-from ...plants._registry import plant_entry, plant_names
+from ..._values import parse_values as parse_values
+from ...controllers._registry import controller_entry, controller_names, parse_w, valid_w
+from ...plants._registry import PopulationSpec, plant_entry, plant_names
 
 MANIFEST_FORMAT = "jaxsoft-sweep"
 _MANIFEST_VERSION = 1
-CONTROLLERS = ("hybrid", "lstm", "kinematics", "hybrid-jacobian", "hybrid-arx", "jacobian", "arx", "cc")
+
+
+def sweep_controllers() -> tuple[str, ...]:
+    """The registry's controllers a sweep runs: every one but the adaptive hybrid (it has no fixed w)."""
+    return tuple(n for n in controller_names() if n != "adaptive")
+
+
+#: The sweepable controllers registered when the package was imported (``sweep_controllers()`` also sees
+#: controllers registered later).
+CONTROLLERS = sweep_controllers()
 #: Controllers without the offline network (w = 1 only).
-ONLINE_ONLY = ("kinematics", "jacobian", "arx", "cc")
+ONLINE_ONLY = tuple(n for n in CONTROLLERS if controller_entry(n).online_only)
 #: Plants the CC baseline is built for (the four-chamber robot, either model).
 CC_PLANTS = ("four_chamber", "four_chamber_quasi_static")
 SOLVERS = ("iterative", "ridge")
@@ -36,52 +46,9 @@ class SweepDiskError(SweepError, OSError):
 
 # --- parsing ------------------------------------------------------------------------------------------
 
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-
-
-def parse_values(text: str, name: str, *, low: float | None = None, high: float | None = None,
-                 strict_low: bool = False) -> tuple[float, ...]:
-    """Parse ``START:STOP:COUNT`` (``COUNT`` equally spaced values, both ends included), a comma list
-    ``V1,V2,...`` or one value. Raises :class:`ConfigError` naming ``name`` and the allowed forms."""
-    forms = f"{name} takes START:STOP:COUNT (e.g. 0:1:21), a list V1,V2,... or one value"
-    if not isinstance(text, str) or not text.strip():
-        raise ConfigError(f"{forms}; got an empty value")
-    s = text.strip()
-    if ":" in s:
-        parts = s.split(":")
-        if len(parts) != 3 or not all(re.fullmatch(_NUM, p.strip()) for p in parts[:2]):
-            raise ConfigError(f"{forms}; got {text!r}")
-        if not re.fullmatch(r"\+?\d+", parts[2].strip()):
-            raise ConfigError(f"{name}: COUNT in START:STOP:COUNT must be a positive integer, got {parts[2]!r}")
-        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
-        if count < 1:
-            raise ConfigError(f"{name}: COUNT in START:STOP:COUNT must be >= 1, got {count}")
-        if stop < start:
-            raise ConfigError(f"{name}: STOP must not be below START, got {text!r}")
-        if count == 1 and stop != start:
-            raise ConfigError(f"{name}: COUNT 1 needs START == STOP, got {text!r}")
-        values = np.linspace(start, stop, count)
-    else:
-        parts = [p.strip() for p in s.split(",")]
-        if not all(re.fullmatch(_NUM, p) for p in parts):
-            raise ConfigError(f"{forms}; got {text!r}")
-        values = np.asarray([float(p) for p in parts])
-    if not np.all(np.isfinite(values)):
-        raise ConfigError(f"{name} values must be finite, got {text!r}")
-    lo_ok = True if low is None else bool(np.all(values > low) if strict_low else np.all(values >= low))
-    hi_ok = True if high is None else bool(np.all(values <= high))
-    if not (lo_ok and hi_ok):
-        bracket = "(" if strict_low else "["
-        rng = f"{bracket}{low if low is not None else '-inf'}, {high if high is not None else 'inf'}]"
-        raise ConfigError(f"{name} values must lie in {rng}, got {text!r}")
-    if len(set(np.round(values, 12))) != len(values):
-        raise ConfigError(f"{name} values must be distinct, got {text!r}")
-    return tuple(round(float(v), 12) for v in values)
-
-
 def parse_weights(text: str) -> tuple[float, ...]:
-    """``--weights``: values of ``w`` in ``[0, 1]`` (``0:1:21``, ``0,0.1,0.5`` or ``0.1``)."""
-    return parse_values(text, "--weights", low=0.0, high=1.0)
+    """``--w``: values of ``w`` in ``[0, 1]`` (``0:1:21``, ``0,0.1,0.5`` or ``0.1``); :func:`jaxsoft.parse_w`."""
+    return parse_w(text)
 
 
 # --- configuration ------------------------------------------------------------------------------------
@@ -152,18 +119,19 @@ class SweepConfig:
 
         if self.plant not in plant_names():
             err("plant", f"one of {plant_names()}", self.plant)
-        if self.controller not in CONTROLLERS:
-            err("controller", f"one of {CONTROLLERS}", self.controller)
+        sweepable = sweep_controllers()
+        if self.controller not in sweepable:
+            err("controller", f"one of {sweepable}", self.controller)
         if self.solver not in SOLVERS:
             err("solver", f"one of {SOLVERS}", self.solver)
         if not (isinstance(self.period_s, (int, float)) and np.isfinite(self.period_s) and self.period_s > 0):
             err("period_s", "a positive number of seconds", self.period_s)
-        w = np.asarray(self.weights, float)
-        if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or np.any(w < 0) or np.any(w > 1):
-            err("weights", "a non-empty list of values in [0, 1]", self.weights)
+        if not valid_w(self.weights):
+            err("weights", "a non-empty list of distinct values in [0, 1]", self.weights)
         if self.controller == "lstm" and tuple(self.weights) != (0.0,):
             err("weights", "(0.0,) for controller 'lstm' (the LSTM alone is w = 0)", self.weights)
-        if self.controller in ONLINE_ONLY and tuple(self.weights) != (1.0,):
+        if self.controller in sweepable and controller_entry(self.controller).online_only \
+                and tuple(self.weights) != (1.0,):
             err("weights", f"(1.0,) for controller '{self.controller}' (w = 1)", self.weights)
         for name in ("variants", "variant_seed", "seed"):
             v = getattr(self, name)
@@ -188,7 +156,7 @@ class SweepConfig:
                 err("plant", f"one of {CC_PLANTS} for controller 'cc' (the four-chamber CC baseline)", self.plant)
             if self.cc_samples < 200:
                 err("cc_samples", "an integer >= 200 (the CC's identification run)", self.cc_samples)
-        plant_entry(self.plant).check_config(self)
+        plant_entry(self.plant).check_config(PopulationSpec.of(self))
         if not isinstance(self.lstm, dict) or not ({"checkpoint", "sha256"} <= set(self.lstm)
                                                    or {"random_init", "seed"} <= set(self.lstm)):
             err("lstm", "{'checkpoint': path, 'sha256': digest} or {'random_init': 'L-W-H', 'seed': s}", self.lstm)

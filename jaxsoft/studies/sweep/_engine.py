@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._errors import ConfigError
-from ...plants._registry import Population, plant_entry
-from ._config import DEFAULT_RUNS_PER_CALL, ONLINE_ONLY, SweepConfig
+from ...plants._registry import Population, PopulationSpec, plant_entry
+from ._config import DEFAULT_RUNS_PER_CALL, SweepConfig
 
 
 # --- populations, controllers, targets ---------------------------------------------------------------
@@ -22,7 +22,7 @@ from ._config import DEFAULT_RUNS_PER_CALL, ONLINE_ONLY, SweepConfig
 
 def build_population(config: SweepConfig) -> Population:
     """The robots of ``config``, as its plant's registry entry draws them."""
-    return plant_entry(config.plant).population(config)
+    return plant_entry(config.plant).population(PopulationSpec.of(config))
 
 
 def _plant(config: SweepConfig):
@@ -35,35 +35,36 @@ def sweep_targets(config: SweepConfig) -> np.ndarray:
 
 
 def build_controller(config: SweepConfig):
-    """``(controller, shared parameters, make_params)``: ``make_params(shared, w)`` builds the per-run
-    controller parameters from the shared ones and a (traced) ``w``."""
-    from ...controllers._factory import make_hybrid
-    from ...controllers._lstm import LSTMConfig, LSTMController, init_lstm_params
+    """``(controller, shared parameters, make_params)`` of the registry's ``config.controller``:
+    ``make_params(shared, w)`` builds the per-run controller parameters from the shared ones and a (traced)
+    ``w`` (the hybrids vmap ``w``; every other controller shares one parameter set)."""
+    from ...controllers._lstm import LSTMConfig, init_lstm_params
+    from ...controllers._registry import BuildSpec, build_controller as build, controller_entry
 
     entry = plant_entry(config.plant)
     obs = entry.obs_dim
-    make = _make_params_fn(config.controller)
-    if config.controller == "cc":
-        ctrl, params = alpha0_cc(config)
-        return ctrl, params, make
-    if "checkpoint" in config.lstm:
-        from ...learn._checkpoint import load_checkpoint
+    ctrl_entry = controller_entry(config.controller)
+    make = _hybrid_params if "w" in ctrl_entry.vmapped else _shared_params
+    spec = BuildSpec(pos_scale=entry.position_scale, obs_dim=obs, act_dim=entry.act_dim, solver=config.solver)
+    if ctrl_entry.needs_identification:  # the CC baseline, identified in the sweep's plant
+        return (*build(config.controller, dataclasses.replace(spec, identified=alpha0_cc(config))), make)
+    if ctrl_entry.needs_network:
+        if "checkpoint" in config.lstm:
+            from ...learn._checkpoint import load_checkpoint
 
-        lstm_cfg, lstm_params, _ = load_checkpoint(config.lstm["checkpoint"])
-        if (lstm_cfg.obs_dim, lstm_cfg.act_dim) != (obs, obs):
-            raise ConfigError(f"checkpoint {config.lstm['checkpoint']} is for obs/act dims "
-                              f"{lstm_cfg.obs_dim}/{lstm_cfg.act_dim}, the {config.plant} plant needs {obs}/{obs}")
-    else:
-        lstm_cfg = LSTMConfig.from_label(config.lstm["random_init"], obs_dim=obs, act_dim=obs)
-        lstm_params = init_lstm_params(lstm_cfg, jax.random.PRNGKey(int(config.lstm["seed"])))
-    lstm = LSTMController(lstm_cfg)
-    online, online_params = _online(config, obs, entry.position_scale)
-    if config.controller == "lstm":
-        return lstm, lstm_params, make
-    if config.controller in ONLINE_ONLY:
-        return online, online_params, make
-    hybrid, hp = make_hybrid(lstm_cfg, lstm_params, kinematics=online, kinematics_params=online_params)
-    return hybrid, (hp.offline, hp.online), make
+            lstm_cfg, lstm_params, _ = load_checkpoint(config.lstm["checkpoint"])
+            if (lstm_cfg.obs_dim, lstm_cfg.act_dim) != (obs, entry.act_dim):
+                raise ConfigError(f"checkpoint {config.lstm['checkpoint']} is for obs/act dims "
+                                  f"{lstm_cfg.obs_dim}/{lstm_cfg.act_dim}, the {config.plant} plant needs "
+                                  f"{obs}/{entry.act_dim}")
+        else:
+            lstm_cfg = LSTMConfig.from_label(config.lstm["random_init"], obs_dim=obs, act_dim=entry.act_dim)
+            lstm_params = init_lstm_params(lstm_cfg, jax.random.PRNGKey(int(config.lstm["seed"])))
+        spec = dataclasses.replace(spec, network=(lstm_cfg, lstm_params))
+    ctrl, params = build(config.controller, spec)
+    if "w" in ctrl_entry.vmapped:
+        return ctrl, (params.offline, params.online), make
+    return ctrl, params, make
 
 
 def alpha0_cc(config: SweepConfig):
@@ -71,28 +72,12 @@ def alpha0_cc(config: SweepConfig):
     random-actuation run of ``config.cc_samples`` samples, collected in the sweep's plant at its period with
     ``PRNGKey(config.seed)``, with ``config.cc_steps`` Adam steps, its integral gain chosen on alpha0 in the
     same plant; the controllers study's own path (``alpha0_dataset`` + ``identify_cc``)."""
-    from .._controllers_study import alpha0_dataset, identify_cc
+    from .._cc_baseline import alpha0_dataset, identify_cc
 
     plant = _plant(config)
     positions, actions = alpha0_dataset(plant, config.seed, config.cc_samples)
     (ctrl, params), _ = identify_cc(plant, positions, actions, steps=config.cc_steps, seed=config.seed, log=None)
     return ctrl, params
-
-
-def _online(config: SweepConfig, obs: int, position_scale: float):
-    """The online controller of ``config.controller`` and its default parameters (positions / ``position_scale``)."""
-    from ...controllers._arx import ARXController
-    from ...controllers._jacobian import JacobianController
-    from ...controllers._kinematics import KinematicsController
-
-    kind = config.controller.removeprefix("hybrid-")
-    if kind == "jacobian":
-        ctrl = JacobianController(obs_dim=obs, act_dim=obs)
-    elif kind == "arx":
-        ctrl = ARXController(obs_dim=obs, act_dim=obs)
-    else:
-        ctrl = KinematicsController(obs_dim=obs, act_dim=obs, solver=config.solver)
-    return ctrl, ctrl.default_params(pos_scale=position_scale)
 
 
 def _shared_params(shared, w):
@@ -105,17 +90,14 @@ def _hybrid_params(shared, w):
     return hybrid_params(shared[0], shared[1], w)  # w is traced here: SweepConfig validated the values
 
 
-def _make_params_fn(kind: str):
-    return _hybrid_params if kind.startswith("hybrid") else _shared_params
-
-
 # --- the compiled batch ------------------------------------------------------------------------------
 
 
 def run_keys(base_key, variant_index, n_traj: int, n_trials: int):
     """Plant-noise keys ``(n_traj, n_trials, 2)`` of one variant (global index ``variant_index``)."""
-    k = jax.random.fold_in(base_key, variant_index)
-    return jax.vmap(lambda j: jax.vmap(lambda r: jax.random.fold_in(jax.random.fold_in(k, j), r))(
+    from ...loop._engine import run_key
+
+    return jax.vmap(lambda j: jax.vmap(lambda r: run_key(base_key, variant_index, r, j))(
         jnp.arange(n_trials)))(jnp.arange(n_traj))
 
 
@@ -147,7 +129,9 @@ def _compiled_batch_fn(plant, controller, kind: str, workspace: float, n_traj: i
     one process (a resumed sweep, a test suite) compile once."""
     from ...loop._sharding import shard_variants, variant_mesh
 
-    make_params = _make_params_fn(kind)
+    from ...controllers._registry import controller_entry
+
+    make_params = _hybrid_params if "w" in controller_entry(kind).vmapped else _shared_params
     fn = make_batch_fn(plant, controller, make_params, workspace, n_traj, n_trials)
     return shard_variants(fn, variant_mesh(devices), n_sharded=2, n_replicated=4)
 

@@ -28,7 +28,7 @@ def _plt():
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Lay out ``fig``, write it to ``path`` (PNG, atomically) and close it; returns the path."""
-    from .._io import atomic_write
+    from ._io import atomic_write
 
     fig.tight_layout()
     path = atomic_write(path, lambda f: fig.savefig(f, dpi=dpi, format="png"))

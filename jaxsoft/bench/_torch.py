@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bench import ClosedLoopSetup, _robots_and_targets
+from ._setup import ClosedLoopSetup, _robots_and_targets
 
 __all__ = ["TorchEagerHybrid", "torch_available", "torch_eager_throughput"]
 

@@ -120,7 +120,7 @@ def closed_loop_targets(n_steps: int = 20) -> np.ndarray:
     return (1.0 * (1.0 - np.cos(2.0 * np.pi * s)))[:, None]
 
 
-def _run_closed_loop(host, plant_reset, plant_step, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def run_rod_closed_loop(host, plant_reset, plant_step, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Drive a plant through a :class:`HostController`; returns the tip angles after each tick and the actions."""
     host.reset()
     obs = np.asarray(plant_reset(), np.float64)
@@ -258,7 +258,7 @@ def compare_with_prb(
         targets = closed_loop_targets(closed_loop_steps)
         p = _quiet(arm_params(10e3, poisson_ratio))
         rod = ElasticaArm(p, n_elements=n_elements, safety=safety)
-        rod_tips, rod_actions = _run_closed_loop(host, rod.reset, rod.step, targets)
+        rod_tips, rod_actions = run_rod_closed_loop(host, rod.reset, rod.step, targets)
 
         arm = SoftArm(n_links=closed_loop_links, n_substeps=prb_substeps(closed_loop_links, 1.0, "midpoint"))
         arm_step = jax.jit(arm.step)
@@ -272,7 +272,7 @@ def compare_with_prb(
             holder["state"], obs = arm_step(p, holder["state"], jnp.asarray(action), jax.random.PRNGKey(0))
             return np.asarray(obs)
 
-        prb_tips, prb_actions = _run_closed_loop(host, prb_reset, prb_step, targets)
+        prb_tips, prb_actions = run_rod_closed_loop(host, prb_reset, prb_step, targets)
         out["closed_loop"] = {
             "controller": f"KinematicsController(obs_dim=1, act_dim=1, solver={closed_loop_solver!r}), "
                           f"pos_scale {ARM_WORKSPACE_RAD} rad",

@@ -80,30 +80,20 @@ def resolve_workspace(*, side: float | None = None, centre=None, checkpoint_extr
 
 
 def _controller(kind: str, lstm, workspace: dict, obs_dim: int, w: float):
-    """``(controller, params)`` for ``kind``; ``lstm`` is ``(config, params)`` or ``None``."""
-    from ..controllers._factory import make_hybrid
-    from ..controllers._kinematics import KinematicsController
-    from ..controllers._lstm import LSTMController
+    """``(controller, params)`` for ``kind`` (a registry name of ``CONTROLLER_KINDS``) from the controller
+    registry; ``lstm`` is ``(config, params)`` or ``None``; the kinematics fit is normalised by the plant's
+    own working space."""
+    from ..controllers._registry import BuildSpec, build_controller
 
     if kind not in CONTROLLER_KINDS:
         raise ConfigError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
-    kin = KinematicsController(obs_dim=obs_dim, act_dim=obs_dim)
-    kin_params = kin.default_params(pos_scale=workspace["side"] / 2.0, pos_offset=workspace["centre"])
-    if kind == "kinematics":
-        return kin, kin_params
-    if lstm is None:
+    if kind != "kinematics" and lstm is None:
         raise ConfigError(f"controller {kind!r} needs --checkpoint (an LSTM trained on the plant's data)")
-    config, params = lstm
-    if config.obs_dim != obs_dim:
-        raise ConfigError(f"the checkpoint's LSTM is for {config.obs_dim}-D positions, the plant has {obs_dim}")
-    if kind == "lstm":
-        return LSTMController(config), params
-    if kind == "adaptive":  # the online weight with its frozen hyper-parameters (docs/adaptive.md); w unused
-        from ..controllers._adaptive import AdaptiveHybridController, adaptive_params
-
-        return (AdaptiveHybridController(LSTMController(config), kin),
-                adaptive_params(params, kin_params))
-    return make_hybrid(config, params, kinematics=kin, kinematics_params=kin_params, w=w)
+    if lstm is not None and lstm[0].obs_dim != obs_dim:
+        raise ConfigError(f"the checkpoint's LSTM is for {lstm[0].obs_dim}-D positions, the plant has {obs_dim}")
+    spec = BuildSpec(pos_scale=workspace["side"] / 2.0, obs_dim=obs_dim, pos_offset=workspace["centre"],
+                     network=lstm if kind != "kinematics" else None, w=w)
+    return build_controller(kind, spec)
 
 
 def evaluate_host_plant(plant, targets: np.ndarray, *, kind: str, workspace: dict, lstm=None, w: float = 0.1,
@@ -148,7 +138,7 @@ def evaluate_host_plant(plant, targets: np.ndarray, *, kind: str, workspace: dic
 
 def plot_evaluation(path, result: dict, workspace: dict, title: str) -> Any:
     """The paper-style trace: desired (red) against real (blue), the working space as light green dots."""
-    from ._plots import plot_tracking_grid
+    from .._plots import plot_tracking_grid
 
     pts = workspace.get("points")
     return plot_tracking_grid(path, [{"title": title, "targets": result["targets"], "trials": result["positions"][None]}],

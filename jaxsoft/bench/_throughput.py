@@ -21,6 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._resources import current_rss_mb, peak_rss_mb
+from ._setup import ClosedLoopSetup, _robots_and_targets, closed_loop_setup
+
 __all__ = [
     "Timing",
     "current_rss_mb",
@@ -91,28 +94,6 @@ def time_host(fn: Callable[[], Any], repeats: int = 3, warmup: int = 1) -> tuple
         out = jax.block_until_ready(fn())
         times.append(time.perf_counter() - t0)
     return Timing(warm_s, float(np.median(times)), tuple(times)), out
-
-
-def peak_rss_mb() -> float:
-    """Peak resident set size of this process so far (MiB), from ``getrusage``."""
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    # Linux reports KiB, macOS bytes.
-    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
-
-
-def current_rss_mb() -> float | None:
-    """Current resident set size (MiB), from psutil if installed, else ``/proc/self/statm``."""
-    try:
-        import psutil
-
-        return psutil.Process().memory_info().rss / 2**20
-    except ImportError:
-        try:
-            with open("/proc/self/statm") as f:
-                pages = int(f.read().split()[1])
-            return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
-        except (OSError, ValueError):
-            return None
 
 
 def matmul_peak_gflops(n: int | None = None, repeats: int = 5, dtype=jnp.float32) -> dict:
@@ -188,44 +169,6 @@ def environment() -> dict:
 # --- the closed-loop hybrid benchmark -----------------------------------------------------------------
 
 
-@dataclasses.dataclass(frozen=True)
-class ClosedLoopSetup:
-    """The benchmarked system: the four-chamber PRB plant and the hybrid controller (random-init LSTM)."""
-
-    plant: Any
-    controller: Any
-    ctrl_params: Any
-    lstm_config: Any
-    w: float
-
-
-def closed_loop_setup(lstm_label: str = "4-10-128", solver: str = "iterative", period_s: float = 0.3,
-                      w: float = 0.1, seed: int = 0, plant_model: str = "memory") -> ClosedLoopSetup:
-    """Plant, hybrid controller and its parameters. The LSTM is untrained (random init, normalised by the
-    working space), which has the throughput of a trained one."""
-    from ..controllers._factory import make_hybrid
-    from ..controllers._kinematics import KinematicsController
-    from ..plants._robots import WORKSPACE_HALF_SIDE_MM
-    from ..controllers._lstm import LSTMConfig, Normalisation, init_lstm_params
-    from ..plants._pneumatic import FourChamberRobot
-
-    cfg = LSTMConfig.from_label(lstm_label)
-    norm = Normalisation(jnp.zeros(2), jnp.full(2, WORKSPACE_HALF_SIDE_MM), jnp.zeros(2), jnp.full(2, 0.5))
-    lstm_params = init_lstm_params(cfg, jax.random.PRNGKey(seed), norm)
-    controller, params = make_hybrid(cfg, lstm_params, kinematics=KinematicsController(solver=solver), w=w)
-    return ClosedLoopSetup(FourChamberRobot(period_s=period_s, model=plant_model), controller, params, cfg, w)
-
-
-def _robots_and_targets(batch: int, ticks: int, seed: int = 1):
-    from ..plants._robots import sample_variants
-    from ..plants._trajectories import trajectory
-
-    robots = sample_variants(jax.random.PRNGKey(seed), batch)
-    keys = jax.random.split(jax.random.PRNGKey(seed + 1), batch)
-    targets = jnp.asarray(trajectory("A", max(ticks, 2))[:ticks])
-    return robots, keys, targets
-
-
 def closed_loop_throughput(setup: ClosedLoopSetup, batch: int, ticks: int, repeats: int = 3,
                            devices: int = 1) -> dict:
     """Robot-steps/s of ``batch`` robots tracking ``ticks`` targets: one jitted ``vmap`` of
@@ -286,7 +229,7 @@ def sharded_throughput(devices: int, batches, ticks: int, repeats: int, lstm_lab
         return _sharded_in_process(devices, batches, ticks, repeats, lstm_label, plant_model)
     spec = json.dumps({"devices": int(devices), "batches": [int(b) for b in batches], "ticks": int(ticks),
                        "repeats": int(repeats), "lstm_label": lstm_label, "plant_model": plant_model})
-    proc = subprocess.run([sys.executable, "-m", "jaxsoft.studies._bench", spec], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "jaxsoft.bench._throughput", spec], capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"the {devices}-device closed-loop benchmark failed:\n{proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -426,7 +369,7 @@ def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ti
 
     log("matmul peak")
     peak_start = matmul_peak_gflops(None, repeats=max(repeats, 10))
-    from ._bench_torch import torch_eager_throughput
+    from ._torch import torch_eager_throughput
 
     log("torch eager baseline")
     th_start = torch_eager_throughput(setup, robots=1 if quick else 2, ticks=10 if quick else 25)

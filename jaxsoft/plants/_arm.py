@@ -11,7 +11,7 @@ of stiffness ``N k`` at its midpoint (``joints="midpoint"``, the default) or its
 that a uniform bend has the whole-body stiffness ``k`` for every N; ``N = 1`` is the constant-curvature (CC)
 model ``B q'' + C q' + K q = tau`` of Eq. 6.
 
-Material to model (see ``docs/model.md``):
+Material to model (see ``docs/concepts/model.md``):
 
 * ``k = E I / L / (1 + phi)``, ``I = pi r^4 / 4``; ``phi = 12 E I / (kappa G A L^2)`` is the Timoshenko
   shear-flexibility factor of a cantilever under a transverse (inertial) load, ``G = E / (2 (1 + nu))``,
@@ -38,10 +38,13 @@ from ._pneumatic import validate_params
 from .._types import Array, Float, PRNGKeyArray
 
 ARM_WORKSPACE_RAD = 2.4
+"""The arm's working space (rad): its tip bending angle spans 0 to 2.4 rad. The scale of the arm's tracking
+error (percent of this span); the arm's plant entry (``plant_entry("arm")``) uses it as its workspace and
+position scale."""
 #: 1/s, mass-proportional. The rods of the paper's study are damped at this rate (an assumption: the
 #: authors' damping is not published); the arm's is chosen from the rod comparison: fitted by gradients to
-#: the 25 PyElastica rods (``jaxsoft elastica-study``, docs/elastica.md), the midpoint PRB arm's damping
-#: rate is 2.84 1/s (median, 2.77 to 3.14), within 1.3 % of the rods'; so both keep 2.8.
+#: the 25 PyElastica rods (``jaxsoft elastica-study``, docs/measurements/rods.md), the midpoint PRB arm's
+#: damping rate is 2.84 1/s (median, 2.77 to 3.14), within 1.3 % of the rods'; so both keep 2.8.
 DEFAULT_DAMPING_RATE = 2.8
 DEFAULT_MAX_TORQUE = 1.5e-3  # N m: the stiffest arm of the grid (15 kPa) reaches 2.4 rad at |a| < 1
 
@@ -50,14 +53,16 @@ class ArmParams(NamedTuple):
     """Parameters of one 1-DOF arm (leaves are arrays; a population has a leading axis).
 
     Attributes:
-        length_m, radius_m: rod geometry (m).
+        length_m: rod length (m), base to tip.
+        radius_m: rod radius (m).
         mass_kg: rod mass (kg).
         bend_stiffness: whole-body bending stiffness ``k`` (N m / rad).
         damping_rate: mass-proportional damping rate (1/s), as PyElastica's analytical damper.
         max_torque: bending moment at ``|a| = 1`` (N m).
         actuation_noise: half-width of the uniform noise added to the action (dimensionless).
         sensor_noise_rad: std of the angle measurement noise (rad).
-        youngs_modulus_pa, poisson_ratio: the material the stiffness was derived from (kept for reports).
+        youngs_modulus_pa: Young's modulus (Pa) the stiffness was derived from (kept for reports).
+        poisson_ratio: Poisson ratio (dimensionless) the stiffness was derived from (kept for reports).
     """
 
     length_m: Float[Array, ""]
@@ -100,8 +105,23 @@ def arm_params(
 ) -> ArmParams:
     """Arm parameters from material and geometry (SI units). Pure ``jnp``: vmappable over E and nu.
 
-    Raises ``ParameterError`` for concrete non-finite or out-of-range values (E <= 0, nu outside (-1, 1),
-    non-positive geometry or density).
+    Args:
+        youngs_modulus_pa: Young's modulus ``E`` (Pa), a scalar or an array (a population, any shape).
+        poisson_ratio: Poisson ratio ``nu`` (dimensionless, in (-1, 1)), broadcast against ``E``.
+        density: rod density (kg / m^3).
+        length_m: rod length (m).
+        radius_m: rod radius (m).
+        damping_rate: mass-proportional damping rate (1/s).
+        max_torque: bending moment at ``|a| = 1`` (N m).
+        actuation_noise: half-width of the uniform noise added to the action (dimensionless).
+        sensor_noise_rad: std of the angle measurement noise (rad).
+
+    Returns:
+        ``ArmParams`` whose leaves have the broadcast shape of ``E`` and ``nu`` (``()`` for scalars).
+
+    Raises:
+        ParameterError: for concrete non-finite or out-of-range values (E <= 0, nu outside (-1, 1),
+            non-positive geometry or density).
     """
     concrete = not any(isinstance(v, jax.core.Tracer) for v in (youngs_modulus_pa, poisson_ratio))
     if concrete:
@@ -140,7 +160,12 @@ def arm_params(
 
 
 class ArmState(NamedTuple):
-    """Joint angles (rad) and rates (rad/s) of the arm's chain."""
+    """Joint angles (rad) and rates (rad/s) of the arm's chain.
+
+    Attributes:
+        q: joint angles (rad), shape ``(n_links,)``; their sum is the tip bending angle.
+        qd: joint rates (rad/s), shape ``(n_links,)``.
+    """
 
     q: Float[Array, " n"]
     qd: Float[Array, " n"]
@@ -163,7 +188,7 @@ class SoftArm:
             midpoint chain converges to the continuum rod at second order in ``1 / N`` (its first mode 1.39
             rad/s at 4 links against the Euler-Bernoulli cantilever's 1.39 and the base layout's 1.10), and
             on the 25 PyElastica rods it is 0.63 % of the working space from the rod in RMS where the base
-            layout is 3.3 % (``docs/elastica.md``).
+            layout is 3.3 % (``docs/measurements/rods.md``).
         forward_mode: differentiate the integration in forward mode (``jax.jacfwd`` w.r.t. a few
             parameters; reverse mode is then unavailable). Default: reverse mode.
     """

@@ -93,7 +93,7 @@ def midpoint_links(
     Lengths (m), masses (kg, ``mass / L`` per metre) and rotational inertias (kg m^2) of the ``n_links``
     moving links. Against joints at the segments' bases (:func:`uniform_links`) this is the midpoint rule
     instead of the left-endpoint rule for the bent shape: the chain's modes converge to the continuum's at
-    second order in ``1 / n`` instead of first (measured in ``docs/elastica.md``).
+    second order in ``1 / n`` instead of first (measured in ``docs/measurements/rods.md``).
     """
     dtype = jnp.asarray(length_m).dtype
     seg = length_m / n_links

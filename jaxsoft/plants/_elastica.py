@@ -33,7 +33,8 @@ by default (the stability rule of thumb ``dt < dl sqrt(rho / max(E, G))`` with a
 100-element arm ran at 2.5e-4 s, about 0.4 of that limit). Position Verlet, called through the stepper's
 own ``.step(system, time, dt)`` (the module-level ``do_step`` of PyElastica 1.0.0 is broken).
 
-**Known, expected differences from the PRB arm** (measured figures in ``docs/elastica.md``; the comparison is ``jaxsoft.studies._elastica``):
+**Known, expected differences from the PRB arm** (measured figures in ``docs/measurements/rods.md``; the
+comparison is ``jaxsoft.studies._elastica``):
 
 * The clamped element does not bend: only the ``n - 1`` Voronoi lengths between element centres do, so a
   rod of ``n`` elements bends ``tau (L - L / n) / (E I)`` under a moment, a ``1 / n`` discretisation error

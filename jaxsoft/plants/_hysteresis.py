@@ -15,7 +15,7 @@ right-hand side is homogeneous of degree one in ``q'``, so the loop depends on t
 not on its speed: it does not close as the input slows. The power dissipated,
 ``k_h |z|^2 (z . q')_+ / delta^2``, is never negative.
 
-Why this element (see ``docs/model.md`` for the comparison): it is one ODE per joint that diffrax
+Why this element (see ``docs/concepts/model.md`` for the comparison): it is one ODE per joint that diffrax
 integrates with the rest of the plant, smooth enough for gradients, passive by construction, and its
 two parameters have a physical reading (the slip moment and the pre-slip bend). A sum of such elements
 with different slip limits is the generalised Maxwell-slip / Prandtl-Ishlinskii (stop operator) model;

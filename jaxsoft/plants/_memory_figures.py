@@ -3,8 +3,8 @@ held step (``jaxsoft calibrate``), and the memory-strength hook of a parameter p
 
 No measurement of the paper's robots' hysteresis, creep or step response is published. Each band below
 is the range the figure takes over the stated ranges of the model's assumed parameters (one at a time,
-``docs/model.md``, "Calibration"): it checks that a robot sits inside its own physical assumptions, not
-that it matches a measurement.
+``docs/concepts/model.md``, "Calibration"): it checks that a robot sits inside its own physical
+assumptions, not that it matches a measurement.
 
 * ``hysteresis_pct``: one chamber pair driven ``a[0]: 0 -> 1 -> 0`` as a triangle over 60 s (one action
   per control period), noise-free; the largest gap between the loading and the unloading branch of the
@@ -45,7 +45,27 @@ def scale_memory(params, m):
     relaxing stiffness ``1 / relaxed_ratio - 1`` and the friction moment are multiplied by ``m``; ``m = 0``
     removes both (the body is then elastic with the relaxed stiffness), ``m = 1`` is the robot itself, ``m
     = 2`` twice its memory. The relaxation times, slip angle and the pneumatics are unchanged. Pure and
-    traceable (vmap over ``m`` for a sweep); works on a single robot or a population."""
+    traceable (vmap over ``m`` for a sweep); works on a single robot or a population.
+
+    Args:
+        params: ``FourChamberParams`` of one robot or of a population (leading axis).
+        m: memory strength (dimensionless, >= 0): a scalar, or an array that broadcasts against the
+            population's leading axis.
+
+    Returns:
+        ``FourChamberParams`` of the same shape with ``relaxed_ratio`` and ``friction_moment`` scaled.
+
+    Raises:
+        ParameterError: a concrete ``m`` is negative or non-finite.
+
+    Examples:
+        >>> import jaxsoft
+        >>> robot = jaxsoft.named_robot("alpha0")
+        >>> elastic = jaxsoft.scale_memory(robot, 0.0)                  # no creep, no hysteresis
+        >>> float(elastic.relaxed_ratio), float(elastic.friction_moment)
+        (1.0, 0.0)
+        >>> doubled = jaxsoft.scale_memory(robot, 2.0)                  # twice the robot's memory
+    """
     if not isinstance(m, jax.core.Tracer):
         arr = np.asarray(m, dtype=float)
         if not np.all(np.isfinite(arr)) or np.any(arr < 0):
@@ -124,8 +144,23 @@ def step_figures(t: np.ndarray, x: np.ndarray) -> dict:
 
 
 def memory_figures(plant, params) -> dict:
-    """The memory figures of one robot (JSON-ready): ``hysteresis_pct``, ``hysteresis_slow_pct``,
-    ``creep_pct``, ``rise_time_s`` and ``bands`` (value, low, high, ok) for the three checked ones."""
+    """The memory figures of one robot (JSON-ready): hysteresis, creep and rise time (see the module
+    docstring), as ``jaxsoft calibrate`` checks them. Runs three noise-free rollouts (a 60 s and a 600 s
+    triangle, a 10 s step), so it takes seconds.
+
+    Args:
+        plant: a ``FourChamberRobot`` (its period and sub-steps are used; the step response re-runs it
+            at a 50 ms period).
+        params: one robot's ``FourChamberParams`` (no leading axis); its ``delay_s`` must not exceed 50 ms.
+
+    Returns:
+        A dict: ``hysteresis_pct`` and ``hysteresis_slow_pct`` (% of the excursion), ``creep_pct`` (% of
+        the 0.3 s travel), ``rise_time_s`` (s), and ``bands``: for ``hysteresis_pct``, ``creep_pct`` and
+        ``rise_time_s`` a dict ``{"value", "low", "high", "ok"}``.
+
+    Raises:
+        ParameterError: the robot's transport delay exceeds the 50 ms sample period of the step response.
+    """
     a, x = triangle_loop(plant, params, TRIANGLE_S)
     a_slow, x_slow = triangle_loop(plant, params, 10 * TRIANGLE_S)
     t, xs = step_response(plant, params)

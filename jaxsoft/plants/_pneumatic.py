@@ -18,7 +18,7 @@ at ``|a| * 0.5 bar``. Two models of the same robot (``FourChamberRobot(model=...
   command with a first-order lag after the transport delay; within a period the pressure is known in
   closed form and drives the chain's ODE. The memory parameters are ignored.
 
-See ``docs/model.md`` for every equation and parameter value.
+See ``docs/concepts/model.md`` for every equation and parameter value.
 """
 
 from __future__ import annotations
@@ -39,16 +39,25 @@ from ._valve_flow import chamber_pressure_rate, regulator_mass_flow
 from ._viscoelastic import branch_moment, branch_rate, branch_stiffness
 
 MAX_PRESSURE_BAR = 0.5
+"""Valve set-point (bar, gauge) of a chamber at ``|a| = 1``: an action ``a`` in [-1, 1] commands
+``|a| * 0.5 bar`` in one chamber of each opposite pair (:func:`chamber_commands`)."""
 # numpy, not jnp: creating a device array at import would start the XLA backend before jax.distributed.
 CHAMBER_ANGLES_RAD = np.array([0.0, 0.5, 1.0, 1.5], np.float32) * np.float32(np.pi)
 _NORM_EPS = 1e-4  # rad, smoothing of |b| in the asymmetric stiffness term
 MODELS = ("memory", "quasi_static")
+"""The models of the four-chamber robot (``FourChamberRobot(model=...)``): ``"memory"`` (the default: creep,
+friction hysteresis, orifice-flow pneumatics) and ``"quasi_static"`` (the memory-free plant, closed-form
+first-order pressure lag). Exported as ``jaxsoft.PLANT_MODELS``."""
 _DELAY_SUBSTEPS = 1  # fixed steps over the transport delay of the memory model (a few tens of ms)
 
 
 class FourChamberParams(NamedTuple):
     """Physical parameters of one four-chamber robot (all in the sensing frame). Leaves are arrays, so a
-    population is the same tuple with a leading axis.
+    population is the same tuple with a leading axis. The shapes below are one robot's.
+
+    The memory-model parameters (``relaxed_ratio`` to ``volume_compliance``) are ignored by
+    ``model="quasi_static"``. In ``model="memory"``, ``bend_stiffness`` is the relaxed, long-term
+    stiffness and ``chamber_tau_s`` is unused.
 
     Attributes:
         length_m: body length, base to marker (m).
@@ -64,9 +73,6 @@ class FourChamberParams(NamedTuple):
         delay_s: transport delay from valve command to chamber (s).
         actuation_noise_bar: std of the pressure noise added to each command (bar).
         sensor_noise_mm: std of the tracker noise per axis (mm).
-
-    Memory-model parameters (ignored by ``model="quasi_static"``; ``bend_stiffness`` is then the
-    relaxed, long-term stiffness, and ``chamber_tau_s`` is unused):
         relaxed_ratio: relaxed / instantaneous bending stiffness ``k_inf / k_0`` of the silicone (-).
         prony_fast_share: share of the relaxing stiffness in the fast Maxwell branch (-).
         prony_tau_s: ``(2,)`` relaxation times of the fast and the slow branch (s).
@@ -110,7 +116,17 @@ class PlantState(NamedTuple):
     valve command (bar) of the last period (still in the line during the transport delay), and the
     memory model's internal states (zero in the quasi-static model): the Maxwell branches' dashpot
     coordinates ``branch`` (rad, fast and slow branch per coordinate) and the friction elements'
-    deflections ``slip`` (rad)."""
+    deflections ``slip`` (rad).
+
+    Attributes:
+        q: bending coordinates of the chain's joints (rad), shape ``(dof,)`` with ``dof = 2 n_links``
+            (an x and a y bend per link).
+        qd: their rates (rad/s), shape ``(dof,)``.
+        pressure: chamber pressures (bar, gauge), shape ``(4,)``, chambers at 0, 90, 180, 270 degrees.
+        command: the valve set-points (bar) of the last period, shape ``(4,)``.
+        branch: the Maxwell branches' dashpot coordinates (rad), shape ``(2, dof)`` (fast, slow).
+        slip: the friction elements' deflections (rad), shape ``(dof,)``.
+    """
 
     q: Float[Array, " dof"]
     qd: Float[Array, " dof"]
@@ -168,7 +184,16 @@ def validate_params(params: NamedTuple, bounds: dict | None = None) -> None:
 
 
 def chamber_commands(action: Float[Array, "2"]) -> Float[Array, "4"]:
-    """Valve set-points (bar) of the four chambers for an action in [-1, 1]^2 (clipped)."""
+    """Valve set-points (bar) of the four chambers for an action in [-1, 1]^2 (clipped).
+
+    Args:
+        action: ``(2,)`` actuation in [-1, 1] (clipped): ``a[0] > 0`` fills the chamber at 180 deg (tip
+            toward +x), ``a[0] < 0`` the one at 0 deg; ``a[1]`` likewise for 270 and 90 deg.
+
+    Returns:
+        ``(4,)`` set-points (bar) of the chambers at 0, 90, 180 and 270 degrees, each in
+        ``[0, MAX_PRESSURE_BAR]``; at most one chamber of each opposite pair is non-zero.
+    """
     a = jnp.clip(action, -1.0, 1.0)
     pos, neg = jnp.maximum(a, 0.0), jnp.maximum(-a, 0.0)
     # chamber 0 (+x) pushes toward -x; chamber 2 (-x) toward +x; chamber 1 (+y) toward -y; 3 toward +y
@@ -196,6 +221,15 @@ class FourChamberRobot:
         model: ``"memory"`` (default: creep, friction hysteresis, orifice-flow pneumatics) or
             ``"quasi_static"`` (today's memory-free plant with the closed-form pressure lag). The memory
             model takes one extra fixed step over the transport delay, then ``n_substeps``.
+
+    Examples:
+        >>> import jax, jax.numpy as jnp, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)              # static configuration
+        >>> params = jaxsoft.named_robot("alpha0")                       # the robot: a pytree
+        >>> state = plant.init(params)
+        >>> state, tip_mm = plant.step(params, state, jnp.array([0.5, -0.2]), jax.random.PRNGKey(0))
+        >>> tip_mm.shape, plant.position(params, state).shape           # measured, noise-free (mm)
+        ((2,), (2,))
     """
 
     period_s: float = 0.3

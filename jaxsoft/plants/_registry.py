@@ -38,10 +38,16 @@ class PopulationSpec:
 
     Attributes:
         robots: named robots (``alpha0`` ... ``beta3``; four-chamber plants only).
-        variants: robots drawn around the mold (four-chamber), or arms drawn from the E x nu box.
-        variant_seed, spread: the sampler's seed and relative spread (``None``: the mold's).
-        memory_scales: memory strengths applied to every robot (``jaxsoft.scale_memory``); empty: as they are.
-        arm_e_pa, arm_nu: the arm's grid values, or ``(low, high)`` ranges with ``arm_sampling="uniform"``.
+        variants: number of robots drawn around the mold (four-chamber), or of arms drawn from the
+            E x nu box.
+        variant_seed: the sampler's seed (an int).
+        spread: the sampler's relative spread (``None``: the mold's, ``MOLD_SPREAD``).
+        memory_scales: memory strengths applied to every robot (``jaxsoft.scale_memory``); empty: as they
+            are.
+        arm_e_pa: the arm's Young's moduli (Pa): grid values, or a ``(low, high)`` range with
+            ``arm_sampling="uniform"``.
+        arm_nu: the arm's Poisson ratios: grid values, or a ``(low, high)`` range with
+            ``arm_sampling="uniform"``.
         arm_sampling: ``"grid"`` (every pair, E-major) or ``"uniform"``.
     """
 
@@ -71,7 +77,9 @@ class PlantEntry:
         description: one line for ``--help`` and error messages.
         make: ``make(period_s) -> plant`` (a static, hashable plant object).
         default_period_s: the control period its studies use unless told otherwise (s).
-        obs_dim, act_dim: observation and action sizes.
+        obs_dim: observation size (``2`` for the four-chamber robot's tip position in mm, ``1`` for the
+            arm's bending angle in rad).
+        act_dim: action size (actions in [-1, 1]).
         workspace: working-space size (observation units) the percentage error divides by.
         position_scale: the kinematics controller's default position scale (observation units).
         trajectories: names of its tracking targets.
@@ -108,7 +116,28 @@ _REGISTRY: dict[str, PlantEntry] = {}
 
 
 def register_plant(entry: PlantEntry) -> PlantEntry:
-    """Add ``entry`` to the registry (a second entry of the same name is an error)."""
+    """Add ``entry`` to the registry, so that studies (``jaxsoft sweep --plant NAME``, ...) and
+    :func:`plant_entry` find it by its name.
+
+    Args:
+        entry: the plant's ``PlantEntry``; its ``name`` must not be registered yet.
+
+    Returns:
+        ``entry`` itself (so a module can keep it: ``ENTRY = register_plant(PlantEntry(...))``).
+
+    Raises:
+        ValueError: a plant named ``entry.name`` is registered already.
+
+    Examples:
+        >>> import dataclasses, jaxsoft
+        >>> arm = jaxsoft.plant_entry("arm")
+        >>> slow = dataclasses.replace(arm, name="slow_arm", description="the arm at 2 s",
+        ...                            default_period_s=2.0)
+        >>> jaxsoft.register_plant(slow) is slow
+        True
+        >>> "slow_arm" in jaxsoft.plant_names()
+        True
+    """
     if entry.name in _REGISTRY:
         raise ValueError(f"a plant named {entry.name!r} is registered already")
     _REGISTRY[entry.name] = entry
@@ -116,12 +145,36 @@ def register_plant(entry: PlantEntry) -> PlantEntry:
 
 
 def plant_names() -> tuple[str, ...]:
-    """Names of the registered plants, in registration order."""
+    """Names of the registered plants, in registration order.
+
+    Returns:
+        A tuple of names (the built-in ``"four_chamber"``, ``"four_chamber_quasi_static"``, ``"arm"``
+        first), each valid for :func:`plant_entry`.
+    """
     return tuple(_REGISTRY)
 
 
 def plant_entry(name: str) -> PlantEntry:
-    """The registered plant ``name``; raises ``ConfigError`` listing the known plants."""
+    """The registered plant ``name``: how a study builds it, its population, targets and working space.
+
+    Args:
+        name: a registered plant name (one of :func:`plant_names`).
+
+    Returns:
+        The plant's ``PlantEntry``.
+
+    Raises:
+        ConfigError: ``name`` is not registered; the message lists the known plants.
+
+    Examples:
+        >>> import jaxsoft
+        >>> entry = jaxsoft.plant_entry("arm")
+        >>> plant = entry.make(entry.default_period_s)      # a SoftArm with a 1 s period
+        >>> entry.obs_dim, entry.act_dim, entry.workspace
+        (1, 1, 2.4)
+        >>> entry.target_array(["arm"], 50).shape           # (trajectories, n_targets, obs_dim)
+        (1, 50, 1)
+    """
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):

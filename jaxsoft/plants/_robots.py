@@ -14,7 +14,7 @@
   stiffness asymmetry.
 * :func:`arm_grid`: the 25 arms of the simulation study.
 
-Every number here is documented in ``docs/model.md``; ``jaxsoft calibrate`` checks the calibration
+Every number here is documented in ``docs/concepts/model.md``; ``jaxsoft calibrate`` checks the calibration
 figures against the paper's physical facts.
 """
 
@@ -29,9 +29,9 @@ from .._errors import ParameterError, UnknownRobotError
 from ._pneumatic import FourChamberParams
 from .._types import PRNGKeyArray
 
-#: The paper's square working space (side, mm): a fact of the paper's robots (alpha*, beta*), the scale of
-#: their tracking error; other plants carry their own (see ``jaxsoft.plants.plant_entry``).
 WORKSPACE_MM = 60.94
+"""The paper's square working space (side, mm): a fact of the paper's robots (alpha*, beta*), the scale of
+their tracking error (percent of 60.94 mm); other plants carry their own (see ``jaxsoft.plant_entry``)."""
 #: Half of it (30.47 mm), the kinematics controller's default position scale for these robots.
 WORKSPACE_HALF_SIDE_MM = WORKSPACE_MM / 2
 
@@ -48,7 +48,7 @@ NOMINAL = dict(
     delay_s=0.03,  # s
     actuation_noise_bar=0.005,  # bar
     sensor_noise_mm=0.25 / np.sqrt(3.0),  # mm per axis: 0.25 mm RMS (3D) of the NDI Polaris Spectra
-    # --- memory model (docs/model.md, "The memory model": value, unit, meaning, source) ---
+    # --- memory model (docs/concepts/model.md, "The memory model": value, unit, meaning, source) ---
     relaxed_ratio=0.85,  # k_inf / k_0 of the silicone body
     prony_fast_share=0.5,  # share of the relaxing stiffness in the fast branch
     prony_tau_s=(1.0, 10.0),  # s, relaxation times of the fast and the slow branch
@@ -73,6 +73,8 @@ MOLD_SPREAD = 0.35  # relative std of the log-normal variation
 BETA_SEED = 20240607
 
 ROBOT_NAMES = ("alpha0", "alpha1", "alpha2", "alpha3", "beta1", "beta2", "beta3")
+"""The names :func:`named_robot` knows: ``alpha0`` (the robot the LSTM's data come from), ``alpha1..alpha3``
+(alpha0 turned on its base by 90, 180, 270 degrees) and ``beta1..beta3`` (three other robots of the mold)."""
 
 ARM_E_PA = (5e3, 7.5e3, 10e3, 12.5e3, 15e3)
 ARM_NU = (0.25, 0.375, 0.5, 0.625, 0.75)
@@ -111,7 +113,16 @@ def _params(dtype=jnp.float32, **overrides) -> FourChamberParams:
 def rotate_on_base(params: FourChamberParams, quarter_turns: int) -> FourChamberParams:
     """The same physical robot turned on its base by ``quarter_turns * 90`` degrees (counter-clockwise
     seen from the tracker) with its chambers re-connected so that actuation keeps its sensing-plane
-    meaning: the chamber now at sensing index ``d`` is the one that sat at ``d - quarter_turns``."""
+    meaning: the chamber now at sensing index ``d`` is the one that sat at ``d - quarter_turns``.
+
+    Args:
+        params: one robot's ``FourChamberParams`` (chamber leaves of shape ``(4,)``, asymmetry ``(2,)``).
+        quarter_turns: number of 90-degree turns (any int; taken modulo 4, so -1 is three turns).
+
+    Returns:
+        ``FourChamberParams`` of the turned robot: chamber gains, time constants and volumes rolled by
+        ``quarter_turns`` and the stiffness asymmetry vector rotated with the body.
+    """
     k = int(quarter_turns) % 4
     angle = k * np.pi / 2
     rot = jnp.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]], params.asymmetry.dtype)
@@ -135,16 +146,35 @@ def _alpha0() -> FourChamberParams:
 
 def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> FourChamberParams:
     """``n`` beta-like robots from the same mold: the nominal robot with independent log-normal
-    variation (relative std ``spread``, default ``MOLD_SPREAD``) of stiffness, stiffening, damping, mass, each chamber's gain and
-    time constant, and the delay, plus a random stiffness asymmetry vector (std ``spread`` per axis).
+    variation (relative std ``spread``, default ``MOLD_SPREAD``) of stiffness, stiffening, damping, mass,
+    each chamber's gain and time constant, and the delay, plus a random stiffness asymmetry vector (std
+    ``spread`` per axis).
     The memory model's body parameters vary as well (the same spread): the relaxing stiffness
     ``1 / relaxed_ratio - 1``, both relaxation times, the friction moment, each chamber's volume and the
     volume compliance. The friction element's slip angle (the shape of the loop, set by the sleeve's
     design) and the rig's parameters (supply pressure, valve conductance, critical ratio, regulator band)
-    do not: every robot wears the same kind of sleeve and was driven through the same valves. The memory draws come from
-    ``fold_in(key, 1)``, so every quasi-static parameter equals what the same key gave before they existed.
+    do not: every robot wears the same kind of sleeve and was driven through the same valves. The memory
+    draws come from ``fold_in(key, 1)``, so every quasi-static parameter equals what the same key gave
+    before they existed.
 
-    Returns ``FourChamberParams`` with a leading axis ``n``. The same key gives the same robots.
+    Args:
+        key: PRNG key of the draw; the same key gives the same robots.
+        n: number of robots (a positive int).
+        spread: relative std of the log-normal variation, in [0, 1]; ``None`` is ``MOLD_SPREAD`` (0.35).
+
+    Returns:
+        ``FourChamberParams`` with a leading axis ``n`` (e.g. ``chamber_gain`` of shape ``(n, 4)``).
+
+    Raises:
+        ParameterError: ``n`` is not a positive integer or ``spread`` lies outside [0, 1].
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> population = jaxsoft.sample_variants(jax.random.PRNGKey(1), 256)
+        >>> population.chamber_gain.shape
+        (256, 4)
+        >>> jaxsoft.population_size(population)
+        256
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"number of variants must be a positive integer, got {n!r}")
@@ -186,7 +216,26 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> F
 
 
 def named_robot(name: str) -> FourChamberParams:
-    """Parameters of a named robot: one of ``ROBOT_NAMES``. Deterministic."""
+    """Parameters of a named robot. Deterministic: the same name always gives the same robot.
+
+    Args:
+        name: one of ``ROBOT_NAMES`` (``"alpha0"`` ... ``"alpha3"``, ``"beta1"`` ... ``"beta3"``).
+
+    Returns:
+        One robot's ``FourChamberParams`` (no leading axis; e.g. ``chamber_gain`` of shape ``(4,)``).
+
+    Raises:
+        UnknownRobotError: ``name`` is not one of ``ROBOT_NAMES``.
+
+    Examples:
+        >>> import jax, jax.numpy as jnp, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> params = jaxsoft.named_robot("alpha0")
+        >>> state = plant.init(params)
+        >>> state, tip_mm = plant.step(params, state, jnp.array([0.5, -0.2]), jax.random.PRNGKey(0))
+        >>> tip_mm.shape
+        (2,)
+    """
     if not isinstance(name, str) or name not in ROBOT_NAMES:
         raise UnknownRobotError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}")
     if name.startswith("alpha"):
@@ -196,31 +245,74 @@ def named_robot(name: str) -> FourChamberParams:
 
 
 def named_robots(names) -> FourChamberParams:
-    """Several named robots stacked along a leading axis."""
+    """Several named robots stacked along a leading axis (a population of named robots).
+
+    Args:
+        names: a non-empty sequence of names from ``ROBOT_NAMES`` (repeats allowed).
+
+    Returns:
+        ``FourChamberParams`` with a leading axis ``len(names)``, in the order of ``names``.
+
+    Raises:
+        UnknownRobotError: a name is not one of ``ROBOT_NAMES``.
+        ParameterError: ``names`` is empty.
+    """
     return stack_params([named_robot(n) for n in names])
 
 
 def stack_params(params_list):
-    """Stack a list of parameter pytrees along a new leading axis (a population)."""
+    """Stack a list of parameter pytrees along a new leading axis (a population).
+
+    Args:
+        params_list: a non-empty list of parameter pytrees of one structure and equal leaf shapes (e.g.
+            several robots' ``FourChamberParams``).
+
+    Returns:
+        The same pytree structure, each leaf of shape ``(len(params_list), *leaf.shape)``.
+
+    Raises:
+        ParameterError: ``params_list`` is empty.
+    """
     if not params_list:
         raise ParameterError("cannot stack an empty list of parameters")
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params_list)
 
 
 def index_params(params, i: int):
-    """Robot ``i`` of a population."""
+    """Robot ``i`` of a population.
+
+    Args:
+        params: a population pytree (every leaf with the same leading axis).
+        i: index along the leading axis (an int; a negative one counts from the end).
+
+    Returns:
+        The same pytree structure with the leading axis removed: one robot's parameters.
+    """
     return jax.tree_util.tree_map(lambda leaf: leaf[i], params)
 
 
 def population_size(params) -> int:
-    """Length of the leading axis of a population pytree."""
+    """Length of the leading axis of a population pytree.
+
+    Args:
+        params: a population pytree (every leaf with the same leading axis); its first leaf is read.
+
+    Returns:
+        The number of robots (an int).
+    """
     return int(jax.tree_util.tree_leaves(params)[0].shape[0])
 
 
 def arm_grid(e_pa=ARM_E_PA, nu=ARM_NU) -> tuple[ArmParams, np.ndarray, np.ndarray]:
     """The simulation study's arms: every (E, nu) pair of the grid, E-major.
 
-    Returns ``(params with leading axis len(e_pa) * len(nu), E per arm in Pa, nu per arm)``.
+    Args:
+        e_pa: Young's moduli of the grid (Pa); default the paper's five, 5 to 15 kPa.
+        nu: Poisson ratios of the grid (dimensionless); default the paper's five, 0.25 to 0.75.
+
+    Returns:
+        ``(params, e, nu)``: ``ArmParams`` with a leading axis ``len(e_pa) * len(nu)`` (25 by default), and
+        numpy arrays of that length with each arm's E (Pa) and nu.
     """
     ee, nn = np.meshgrid(np.asarray(e_pa, float), np.asarray(nu, float), indexing="ij")
     ee, nn = ee.ravel(), nn.ravel()

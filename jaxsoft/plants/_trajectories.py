@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 TRAJECTORY_NAMES = ("A", "B")
+"""The paper's tracking trajectories (:func:`trajectory`): ``"A"`` (a circle, then a square) and ``"B"`` (a
+triangle, then a wave), both in mm around the rest position of the paper's robots."""
 DEFAULT_TARGETS = 400
 CIRCLE_RADIUS_MM = 15.0
 SQUARE_HALF_SIDE_MM = 14.0
@@ -86,10 +88,26 @@ def resample_path(path: np.ndarray, n: int) -> np.ndarray:
 
 
 def trajectory(name: str, n_targets: int = DEFAULT_TARGETS) -> np.ndarray:
-    """Targets of trajectory ``name`` ("A" or "B"): ``(n_targets, 2)`` float32, mm, in the sensing plane.
+    """Targets of trajectory ``name`` ("A" or "B"): the tracking targets of the paper's experiments.
+
+    Args:
+        name: one of ``TRAJECTORY_NAMES`` (``"A"`` or ``"B"``).
+        n_targets: number of targets (an int >= 2), equally spaced in arc length along the whole path;
+            300 or 500 discretise the same path more coarsely or finely.
+
+    Returns:
+        ``(n_targets, 2)`` float32 targets (mm, sensing plane), the first and last the path's ends.
 
     Raises:
         ConfigError: unknown name or ``n_targets < 2``.
+
+    Examples:
+        >>> import jaxsoft
+        >>> targets = jaxsoft.trajectory("A", 400)
+        >>> targets.shape, targets.dtype
+        ((400, 2), dtype('float32'))
+        >>> targets[0].tolist()                          # the circle starts at (r, 0), r = 15 mm
+        [15.0, 0.0]
     """
     return resample_path(trajectory_path(name), n_targets).astype(np.float32)
 

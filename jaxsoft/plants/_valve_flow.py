@@ -23,7 +23,7 @@ grows as it is pressurised. A polytropic mass balance gives
 Filling is driven by the supply-to-chamber ratio (choked at low chamber pressure) and venting by the
 chamber-to-atmosphere ratio (subsonic, slowing as the chamber approaches atmosphere), so the two
 differ and the response depends on the operating point. Every function acts on one chamber or
-elementwise on arrays; nothing is batched. Values and sources: ``docs/model.md``.
+elementwise on arrays; nothing is batched. Values and sources: ``docs/concepts/model.md``.
 """
 
 from __future__ import annotations

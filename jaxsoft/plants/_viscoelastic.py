@@ -10,7 +10,7 @@ stiffness ``k_inf`` (``bend_stiffness``), plus two Maxwell branches in parallel.
 so the relaxation modulus of a held bend is ``k(t) = k_inf + sum_i k_i exp(-t / tau_i)``. The branch
 stiffnesses follow from the relaxed / instantaneous ratio ``r = k_inf / k_0`` and the share ``s`` of the
 relaxing stiffness in the fast branch: ``k_1 = s k_inf (1/r - 1)``, ``k_2 = (1 - s) k_inf (1/r - 1)``.
-``r = 1`` switches the element off. Per robot and unbatched; values in ``docs/model.md``.
+``r = 1`` switches the element off. Per robot and unbatched; values in ``docs/concepts/model.md``.
 """
 
 from __future__ import annotations

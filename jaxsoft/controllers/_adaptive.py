@@ -58,7 +58,7 @@ __all__ = [
     "adaptive_weight",
 ]
 
-#: The frozen hyper-parameters (chosen on alpha0 and the quasi-static plant, see docs/adaptive.md).
+#: The frozen hyper-parameters (chosen on alpha0 and the quasi-static plant, see docs/concepts/adaptive.md).
 DEFAULT_ADAPTIVE = {"w0": 0.5, "forgetting": 0.5, "gamma": 1.0, "eps": 1e-4}
 
 
@@ -66,7 +66,8 @@ class AdaptiveParams(NamedTuple):
     """Parameters of :class:`AdaptiveHybridController` (a pytree; build with :func:`adaptive_params`).
 
     Attributes:
-        offline, online: the two controllers' parameters (LSTM, kinematics).
+        offline: the offline controller's parameters (e.g. ``LSTMParams``).
+        online: the online controller's parameters (e.g. ``KinematicsParams``).
         w0: prior weight of the kinematics action in ``[0, 1]`` (the weight before any evidence).
         forgetting: ``lam`` in ``[0, 1]``, the exponential forgetting of the innovation variances
             (1: no new evidence is ever taken in).
@@ -111,6 +112,20 @@ def adaptive_params(
     adapt: Any = True,
 ) -> AdaptiveParams:
     """Validated :class:`AdaptiveParams` (float32 scalars, ``adapt`` bool); traced values pass unchecked.
+
+    Args:
+        offline: the offline controller's parameters (e.g. ``LSTMParams``).
+        online: the online controller's parameters (e.g. ``KinematicsParams`` of the kinematics
+            controller whose fitted ``K`` gives the counterfactual positions).
+        w0: prior weight of the kinematics action, in ``[0, 1]``.
+        forgetting: forgetting factor ``lam`` of the innovation variances, in ``[0, 1]``.
+        gamma: exponent of the variance ratio, in ``[0, 16]`` (1: the Kalman gain).
+        eps: variance floor (normalised position units squared), in ``(0, 1e3]``.
+        adapt: ``False`` holds ``w = w0`` at every tick (the fixed hybrid).
+
+    Returns:
+        ``AdaptiveParams`` with the hyper-parameters as float32 (``adapt`` as bool); any of them may carry
+        a leading axis (one value per run).
 
     Raises:
         ParameterError: ``w0`` or ``forgetting`` outside ``[0, 1]``, ``gamma`` negative or above 16,

@@ -113,8 +113,11 @@ def rls_update(theta, cov, phi, y, forgetting, max_cov_trace):
 class ARXController:
     """ARX(na, nb) model by RLS, inverted for the action; see the module docstring.
 
-    Attributes (static configuration):
-        obs_dim, act_dim: as the other controllers.
+    The attributes are static configuration.
+
+    Attributes:
+        obs_dim: observed coordinates (``(obs_dim,)`` positions, >= 1).
+        act_dim: actuators (``(act_dim,)`` actions in [-1, 1], >= 1).
         na: past positions in the model (>= 1).
         nb: actions in the model, ``a_t`` included (>= 1).
     """

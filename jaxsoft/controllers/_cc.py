@@ -41,7 +41,7 @@ integral term alone can never ask for more than full actuation); this changes no
 is not saturated.
 
 **Integral gain** (:func:`tune_integral_gain`): chosen on the nominal arm only, as the minimiser of the
-mean tracking error over a grid of gains on a tuning trajectory (see ``docs/sim_study.md``).
+mean tracking error over a grid of gains on a tuning trajectory (see ``docs/concepts/sim-study.md``).
 """
 
 from __future__ import annotations
@@ -262,9 +262,12 @@ def identify_cc(
         max_torque: N m at ``|a| = 1`` (the actuator's specification).
         period_s: control period of the run (s).
         init: the starting guess (e.g. :func:`cc_model_from_arm` of the nominal arm's data sheet).
-        config: :class:`IdentifyConfig`.
+        config: :class:`IdentifyConfig` (window length, Adam steps and learning rate, sub-steps).
+
     Returns:
-        :class:`IdentifyResult`.
+        :class:`IdentifyResult`: the identified ``B, C, K``, the fit's final and initial RMSE (rad) and
+        its loss history ``(steps,)`` (rad^2).
+
     Raises:
         DatasetError: wrong shapes, non-finite values, fewer samples than one window.
         ParameterError: non-positive ``max_torque``, ``period_s`` or initial guess; a fit that diverged.
@@ -357,7 +360,13 @@ class CCState(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class CCController:
-    """Eq. 7 as a controller of the :mod:`jaxsoft.controllers._interface` interface (1-DOF: obs and action ``(1,)``)."""
+    """Eq. 7 as a controller of the :mod:`jaxsoft.controllers._interface` interface (1-DOF: obs and
+    action ``(1,)``).
+
+    Attributes:
+        obs_dim: observed coordinates; must be 1 (the arm's tip angle, rad).
+        act_dim: actuators; must be 1 (the arm's bending moment, in [-1, 1] of its maximum).
+    """
 
     obs_dim: int = 1
     act_dim: int = 1

@@ -76,6 +76,16 @@ def hybrid_params(offline: Any, online: Any, w: Any = 0.1, switch_step: Any = No
 
     ``w`` and ``switch_step`` may carry a leading axis (one value per run of a vmapped batch).
 
+    Args:
+        offline: the offline controller's parameters (e.g. ``LSTMParams``).
+        online: the online controller's parameters (e.g. ``KinematicsParams``).
+        w: weight of the online action, in ``[0, 1]``: a scalar or an array ``(runs,)``.
+        switch_step: tick from which ``w = 1`` (an int >= 0, or an int array ``(runs,)``); ``None`` never.
+
+    Returns:
+        ``HybridParams(offline, online, w, switch_step)`` with ``w`` float32 and ``switch_step`` int32
+        (traced values are passed through unchanged).
+
     Raises:
         ParameterError: ``w`` outside ``[0, 1]`` or not finite; ``switch_step`` negative or not an integer.
     """

@@ -63,6 +63,7 @@ def push(buffer: Array, value: Array) -> Array:
     Args:
         buffer: shape ``(n, d)``, row ``-1`` the newest entry.
         value: shape ``(d,)``.
+
     Returns:
         shape ``(n, d)``: ``buffer[1:]`` followed by ``value``.
     """
@@ -76,7 +77,7 @@ class HostController:
     parameter shapes; later ticks with new observation or target values reuse the compiled code.
     ``trace_count`` counts how often ``step`` was traced, so a test can check that nothing recompiles.
 
-    Example (any plant: the rig, a PyElastica rod, a user's simulator)::
+    With any plant (the rig, a PyElastica rod, a user's simulator)::
 
         host = HostController(controller, params)
         obs = plant_measure()                    # numpy (obs_dim,)
@@ -90,6 +91,17 @@ class HostController:
         params: the controller's parameter pytree (no leading batch axis).
         dtype: dtype of the observations and targets fed to the compiled step (float32 default, so
             that Python floats and float64 numpy arrays do not change the compiled signature).
+
+    Examples:
+        >>> import numpy as np, jaxsoft
+        >>> controller, params = jaxsoft.build_controller("kinematics", jaxsoft.BuildSpec(pos_scale=30.47))
+        >>> host = jaxsoft.HostController(controller, params)
+        >>> action = host(np.zeros(2), np.array([1.0, 0.0]))     # observation, target (mm)
+        >>> action.shape                                          # in [-1, 1]
+        (2,)
+        >>> host.trace_count                                      # compiled once
+        1
+        >>> host.reset()                                          # a new run starts at the next call
     """
 
     def __init__(self, controller: Any, params: Any, *, dtype: Any = np.float32):
@@ -126,8 +138,15 @@ class HostController:
         is reset. Returns the seconds it took.
 
         Args:
-            observation, target: example inputs (default zeros of ``controller.obs_dim``); their values do
+            observation: an example observation (default zeros of ``controller.obs_dim``); its values do
                 not matter, only shape and dtype.
+            target: an example target (default: ``observation``).
+
+        Returns:
+            The seconds the compilation (and one warm-up tick) took.
+
+        Raises:
+            ValueError: no ``observation`` is given and the controller has no ``obs_dim``.
         """
         import time
 
@@ -162,6 +181,7 @@ class HostController:
         Args:
             observation: latest measured position ``p_t``, shape ``(obs_dim,)``.
             target: desired next position ``p_{t+1}``, shape ``(obs_dim,)``, same units.
+
         Returns:
             the action ``a_t`` as a float numpy array of shape ``(act_dim,)``.
         """

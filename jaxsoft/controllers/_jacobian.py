@@ -1,6 +1,7 @@
 """The online Jacobian controller: an incremental model ``dp = J da`` with a Broyden rank-one update of ``J``
 every tick and damped least-squares actions (the paper's future work; its remark that such a controller
-"requires a high control frequency" is measured by ``jaxsoft controllers``, see ``docs/controllers.md``).
+"requires a high control frequency" is measured by ``jaxsoft controllers``, see
+``docs/concepts/controllers.md``).
 
 Every control tick ``t`` the controller
 
@@ -107,9 +108,11 @@ def damped_increment(J, error, damping):
 class JacobianController:
     """The Broyden Jacobian controller; see the module docstring.
 
-    Attributes (static configuration):
+    The attributes are static configuration.
+
+    Attributes:
         obs_dim: position dimension (2 for the four-chamber robot, 1 for the arm).
-        act_dim: action dimension.
+        act_dim: action dimension (actions in [-1, 1]).
     """
 
     obs_dim: int = 2
@@ -141,7 +144,7 @@ class JacobianController:
         the tracker's noise (0.25 mm RMS per axis, 0.008 half-sides; 0.012 on a difference of two
         measurements) writes noise into ``J``. ``0.03`` asks for about twice that noise in displacement.
         With ``min_step = 1e-3`` the controller diverges on some runs (errors of up to 90 % of the working
-        space; ``docs/controllers.md``, Jacobian).
+        space; ``docs/concepts/controllers.md``, Jacobian).
 
         Raises:
             ParameterError: a value not finite, not positive, or ``rate`` outside ``(0, 1]``.

@@ -22,8 +22,9 @@ Two solvers (``KinematicsController(solver=...)``):
 
 **Units.** The fit is done in normalised units: positions are mapped to
 ``(p - pos_offset) / pos_scale`` before entering ``P`` or the target, actions are already in ``[-1, 1]``.
-With ``pos_scale`` the working space's half-side (required: 30.47 mm for the paper's robot) a full actuation moves the tip
-by order one, so the identity start is a sensible prior and a handful of Adam steps of size 0.02 can
+With ``pos_scale`` the working space's half-side (required: 30.47 mm for the paper's robot) a full
+actuation moves the tip by order one, so the identity start is a sensible prior and a handful of Adam
+steps of size 0.02 can
 reach the true map. In raw millimetres (``pos_scale = 1``) the true ``K`` has entries of order 30 and the
 iterative solver, which moves each entry by about 0.02 per step, is still near the identity after many
 ticks (``tests/test_kinematics.py::test_normalised_units_fit_faster_than_mm`` measures this).
@@ -204,9 +205,12 @@ def action_damped(K, target, a_prev, damping):
 class KinematicsController:
     """The online kinematics controller (Eq. 3-4); see the module docstring.
 
-    Attributes (static configuration):
+    The attributes are static configuration; the position scale (required) and the gains are
+    :class:`KinematicsParams`, from :meth:`default_params`.
+
+    Attributes:
         obs_dim: position dimension (2 for the four-chamber robot, 1 for the arm).
-        act_dim: action dimension (2 or 1).
+        act_dim: action dimension (2 or 1; actions in [-1, 1]).
         history: number of ``(p, a)`` pairs ``K`` is fitted to (5 in the paper).
         solver: ``"iterative"`` (paper-faithful Adam steps) or ``"ridge"`` (exact regularised solve).
         fit_steps: Adam steps for ``K`` per tick (iterative solver).
@@ -214,6 +218,15 @@ class KinematicsController:
         outlier_gate: ridge solver only: a row whose residual under the previous ``K`` exceeds this many
             times the window's median residual is left out of the fit (:func:`outlier_weights`), so one
             glitched tracker sample cannot inflate ``K``; ``0`` turns the gate off.
+
+    Examples:
+        >>> import jax.numpy as jnp, jaxsoft
+        >>> kin = jaxsoft.KinematicsController()                     # 2x2, the paper's iterative fit
+        >>> params = kin.default_params(30.47)                        # pos_scale: mm per normalised unit
+        >>> state = kin.init(params, jnp.zeros(2))                    # first measured position (mm)
+        >>> state, action = kin.step(params, state, jnp.zeros(2), jnp.array([5.0, 0.0]))
+        >>> action.shape, state.K.shape                               # action in [-1, 1]
+        ((2,), (2, 2))
     """
 
     obs_dim: int = 2
@@ -251,14 +264,27 @@ class KinematicsController:
         """Parameters with the defaults described in the module docstring, validated.
 
         Args:
+            pos_scale: the plant's position units per normalised unit (its working space's half-side:
+                30.47 mm for the paper's robots, ``jaxsoft.plant_entry(name).position_scale`` for a
+                registered plant). Required unless ``units="mm"``.
+            pos_offset: ``(obs_dim,)`` centre of the working space (same units); ``None`` is the origin.
+            lr: Adam learning rate of the iterative solver (both the fit and the action), > 0.
+            ridge: pull of the ridge fit toward the previous ``K`` (>= 0; > 0 for ``solver="ridge"``).
+            damping: pull of the action toward the previous action (> 0).
+            dtype: dtype of the parameter leaves.
             units: ``"normalised"`` (default): fit in ``(p - pos_offset) / pos_scale``. ``"mm"``: the fit as
                 the paper describes it, on the positions as measured (millimetres for the four-chamber
                 robot): ``pos_scale = 1`` and ``pos_offset = 0`` whatever was passed, so ``K`` is in mm per
                 unit actuation and starts at the identity, 1 mm per unit (the true map is about 30 mm per
                 unit; with the iterative solver at lr 0.02 ``K`` moves by about 0.1 per tick).
+
+        Returns:
+            ``KinematicsParams`` with scalar leaves (``pos_offset`` of shape ``(obs_dim,)``).
+
         Raises:
-            ParameterError: ``pos_scale`` or ``lr`` not positive and finite, ``ridge`` negative,
-                ``damping`` not positive, ``pos_offset`` of the wrong shape, or unknown ``units``.
+            ParameterError: ``pos_scale`` missing (with ``units="normalised"``), ``pos_scale`` or ``lr``
+                not positive and finite, ``ridge`` negative (or zero for ``solver="ridge"``), ``damping``
+                not positive, ``pos_offset`` of the wrong shape, or unknown ``units``.
         """
         if units not in UNITS:
             raise ParameterError(f"units must be one of {UNITS}, got {units!r}")

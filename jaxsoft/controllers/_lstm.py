@@ -190,7 +190,13 @@ def compute_normalisation(positions, actions, min_std: float = 1e-6) -> Normalis
 
 
 class LSTMParams(NamedTuple):
-    """The LSTM controller's parameters: network weights and the normalisation they were trained with."""
+    """The LSTM controller's parameters: network weights and the normalisation they were trained with.
+
+    Attributes:
+        variables: the Flax variables ``{"params": ...}`` of the network (shapes fixed by the
+            ``LSTMConfig``).
+        norm: the ``Normalisation`` of positions (mm) and actions fitted on the training split.
+    """
 
     variables: Any  # flax variables {"params": ...}
     norm: Normalisation
@@ -309,7 +315,16 @@ def _net(config: LSTMConfig) -> LSTMNet:
 
 
 def init_lstm_params(config: LSTMConfig, key, norm: Normalisation | None = None) -> LSTMParams:
-    """Randomly initialised weights for ``config`` (PyTorch-style uniform) and ``norm`` (identity default)."""
+    """Randomly initialised weights for ``config`` (PyTorch-style uniform) and ``norm`` (identity default).
+
+    Args:
+        config: the network's shapes (layers, window, hidden size, observation and action sizes, cell).
+        key: PRNG key of the initialisation; the same key gives the same weights.
+        norm: the normalisation to store with the weights; ``None`` is the identity (zero mean, unit std).
+
+    Returns:
+        ``LSTMParams`` of an untrained network (train it with :func:`jaxsoft.train_lstm`).
+    """
     x = jnp.zeros((config.window, config.features), jnp.float32)
     variables = jax.jit(_net(config).init)(key, x)  # one compiled call instead of one per parameter shape
     if norm is None:
@@ -360,6 +375,20 @@ class LSTMController:
 
     A streaming configuration (``config.streaming``) keeps the LSTM's own state instead of the histories
     (:class:`jaxsoft.controllers._lstm_stream.StreamState`) and runs one cell per layer per tick.
+
+    Attributes:
+        config: the network's ``LSTMConfig`` (static: it fixes the shapes); the weights are the
+            ``LSTMParams`` passed to ``init`` and ``step``.
+
+    Examples:
+        >>> import jax, jax.numpy as jnp, jaxsoft
+        >>> config = jaxsoft.LSTMConfig(layers=1, window=4, hidden=8)          # small; the paper's 4-10-128
+        >>> params = jaxsoft.init_lstm_params(config, jax.random.PRNGKey(0))   # untrained: see train_lstm
+        >>> lstm = jaxsoft.LSTMController(config)
+        >>> state = lstm.init(params, jnp.zeros(2))                           # first measured position (mm)
+        >>> state, action = lstm.step(params, state, jnp.zeros(2), jnp.array([5.0, 0.0]))
+        >>> action.shape                                                      # in [-1, 1]
+        (2,)
     """
 
     config: LSTMConfig = LSTMConfig()

@@ -29,7 +29,8 @@ class BuildSpec:
     Attributes:
         pos_scale: the plant's position units per normalised unit (its working space's half-side), e.g.
             ``plant_entry(name).position_scale`` or half the side measured from its dataset.
-        obs_dim, act_dim: observed coordinates and actuators (``act_dim`` defaults to ``obs_dim``).
+        obs_dim: observed coordinates (2 for the four-chamber robot, 1 for the arm).
+        act_dim: actuators; ``None`` (the default) is ``obs_dim``.
         pos_offset: centre of the working space (``(obs_dim,)``), or ``None`` for the origin.
         network: ``(LSTMConfig, params)`` of the offline network, for the controllers that need one.
         w: the hybrids' weight of the online action (scalar or one value per run).
@@ -37,6 +38,11 @@ class BuildSpec:
         units: the kinematics fit's units (``"normalised"``, or ``"mm"`` as the paper's raw fit).
         identified: ``(controller, params)`` of a model-based controller identified on the plant's data
             (the CC baseline, from the study that identifies it), for the entries that need one.
+
+    Examples:
+        >>> import jaxsoft
+        >>> spec = jaxsoft.BuildSpec(pos_scale=jaxsoft.plant_entry("four_chamber").position_scale)  # mm
+        >>> controller, params = jaxsoft.build_controller("kinematics", spec)
     """
 
     pos_scale: float
@@ -81,7 +87,29 @@ _REGISTRY: dict[str, ControllerEntry] = {}
 
 
 def register_controller(entry: ControllerEntry) -> ControllerEntry:
-    """Add ``entry`` to the registry (a name may be registered once)."""
+    """Add ``entry`` to the registry, so that every command and study (``--controller NAME``) and
+    :func:`build_controller` find it by its name.
+
+    Args:
+        entry: the controller's ``ControllerEntry``; its ``name`` must not be registered yet.
+
+    Returns:
+        ``entry`` itself.
+
+    Raises:
+        ValueError: a controller named ``entry.name`` is registered already.
+
+    Examples:
+        >>> import dataclasses, jaxsoft
+        >>> def ridge(spec):                                 # the kinematics fit by ridge regression
+        ...     return jaxsoft.build_controller("kinematics", dataclasses.replace(spec, solver="ridge"))
+        >>> entry = jaxsoft.ControllerEntry("kinematics-ridge", ridge, "the kinematics fit by ridge",
+        ...                                 online_only=True)
+        >>> jaxsoft.register_controller(entry) is entry
+        True
+        >>> "kinematics-ridge" in jaxsoft.controller_names()
+        True
+    """
     if entry.name in _REGISTRY:
         raise ValueError(f"controller {entry.name!r} is registered already")
     _REGISTRY[entry.name] = entry
@@ -89,12 +117,28 @@ def register_controller(entry: ControllerEntry) -> ControllerEntry:
 
 
 def controller_names() -> tuple[str, ...]:
-    """Every registered controller's name, in registration order."""
+    """Every registered controller's name, in registration order.
+
+    Returns:
+        A tuple of names (the built-in ``"lstm"``, ``"kinematics"``, ``"jacobian"``, ``"arx"``,
+        ``"hybrid"``, ``"hybrid-jacobian"``, ``"hybrid-arx"``, ``"cc"``, ``"adaptive"`` first), each valid
+        for :func:`controller_entry` and :func:`build_controller`.
+    """
     return tuple(_REGISTRY)
 
 
 def controller_entry(name: str) -> ControllerEntry:
-    """The registry entry of ``name``; :class:`ConfigError` naming the allowed names otherwise."""
+    """The registry entry of ``name``: what the controller needs and how it is built.
+
+    Args:
+        name: a registered controller name (one of :func:`controller_names`).
+
+    Returns:
+        The controller's ``ControllerEntry``.
+
+    Raises:
+        ConfigError: ``name`` is not registered; the message names the allowed names.
+    """
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -102,7 +146,29 @@ def controller_entry(name: str) -> ControllerEntry:
 
 
 def build_controller(name: str, spec: BuildSpec) -> tuple[Any, Any]:
-    """``(controller, params)`` of the registered controller ``name`` for the plant ``spec`` describes."""
+    """``(controller, params)`` of the registered controller ``name`` for the plant ``spec`` describes.
+
+    Args:
+        name: a registered controller name (one of :func:`controller_names`).
+        spec: the plant's shapes and position scale, and the offline network (``spec.network``) or the
+            identified model (``spec.identified``) for the controllers that need one.
+
+    Returns:
+        ``(controller, params)``: the controller's static object (its ``init`` / ``step`` pair) and its
+        parameter pytree, ready for :func:`jaxsoft.closed_loop` or :class:`jaxsoft.HostController`.
+
+    Raises:
+        ConfigError: unknown name; a network or an identified model the controller needs is missing; or
+            the network's observation / action sizes differ from the plant's.
+
+    Examples:
+        >>> import jaxsoft
+        >>> spec = jaxsoft.BuildSpec(pos_scale=30.47)          # mm: half the paper's 60.94 mm side
+        >>> kin, kin_params = jaxsoft.build_controller("kinematics", spec)
+        >>> config, lstm_params, _ = jaxsoft.load_checkpoint("runs/lstm/lstm.msgpack")
+        >>> spec = jaxsoft.BuildSpec(pos_scale=30.47, network=(config, lstm_params), w=0.1)
+        >>> hybrid, hybrid_params = jaxsoft.build_controller("hybrid", spec)
+    """
     entry = controller_entry(name)
     if entry.needs_network and spec.network is None:
         raise ConfigError(f"controller {name!r} needs a trained network (--checkpoint)")
@@ -131,8 +197,29 @@ def valid_w(values) -> bool:
 
 def parse_w(text: str, flag: str = "--w", *, single: bool = False) -> tuple[float, ...] | float:
     """The one validator of the hybrid's weight ``w``: ``V``, ``V1,V2,...`` or ``START:STOP:COUNT`` (both
-    ends included), every value in ``[0, 1]`` and distinct. ``single``: exactly one value, returned as a
-    float. Raises :class:`ConfigError` naming ``flag``."""
+    ends included), every value in ``[0, 1]`` and distinct.
+
+    Args:
+        text: the flag's value as typed, e.g. ``"0.1"``, ``"0,0.5,1"`` or ``"0:1:11"``.
+        flag: the flag's name, used in error messages.
+        single: exactly one value is allowed, and it is returned as a float.
+
+    Returns:
+        The values as a tuple of floats, or one float with ``single=True``.
+
+    Raises:
+        ConfigError: unparsable text, a value outside ``[0, 1]``, repeated values, or more than one value
+            with ``single=True``; the message names ``flag``.
+
+    Examples:
+        >>> import jaxsoft
+        >>> jaxsoft.parse_w("0:1:5")
+        (0.0, 0.25, 0.5, 0.75, 1.0)
+        >>> jaxsoft.parse_w("0.1,0.5")
+        (0.1, 0.5)
+        >>> jaxsoft.parse_w("0.1", single=True)
+        0.1
+    """
     from .._values import parse_values
 
     values = parse_values(text, flag, low=0.0, high=1.0)

@@ -246,6 +246,7 @@ class ElasticaArm:
 
         Args:
             action: ``(1,)`` in [-1, 1] (clipped).
+
         Returns:
             the measured tip bending angle ``(1,)`` (rad) at the end of the period (plus sensor noise).
         """

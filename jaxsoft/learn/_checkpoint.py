@@ -44,7 +44,15 @@ def _to_numpy_tree(tree):
 def save_checkpoint(path: str | os.PathLike, config: LSTMConfig, params: LSTMParams, extra: dict | None = None) -> Path:
     """Write ``params`` (weights and normalisation) with ``config`` to ``path`` (atomically).
 
-    Returns the path written.
+    Args:
+        path: output file (``.msgpack``; parent folders are created).
+        config: the network's ``LSTMConfig``, stored with the weights.
+        params: the trained ``LSTMParams`` (weights and normalisation).
+        extra: a JSON-serialisable dict stored alongside (``jaxsoft train`` keeps its training summary,
+            the dataset's metadata and the working space there); ``None`` stores ``{}``.
+
+    Returns:
+        The path written.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -76,12 +84,22 @@ def load_checkpoint(
     Args:
         path: the checkpoint file.
         expected_config: if given, the stored configuration must equal it.
+
     Returns:
-        ``(config, params, extra)``.
+        ``(config, params, extra)``: the stored ``LSTMConfig``, the ``LSTMParams`` (weights and
+        normalisation) and the ``extra`` dict given to :func:`save_checkpoint` (``{}`` if none).
+
     Raises:
         CheckpointError: missing or corrupt file, another format, a configuration other than
             ``expected_config`` (the differing fields are named), or arrays whose shapes do not match
             the stored configuration.
+
+    Examples:
+        >>> import jaxsoft
+        >>> config, params, extra = jaxsoft.load_checkpoint("runs/lstm/lstm.msgpack")   # jaxsoft train's
+        >>> config.label
+        '4-10-128-0.1'
+        >>> controller = jaxsoft.LSTMController(config)                     # or jaxsoft.make_hybrid(...)
     """
     where = str(path)
     try:

@@ -4,7 +4,7 @@ The robot starts at rest (``plant.init``); ``positions[0]`` is its noise-free ti
 action of a random smooth sequence (``jaxsoft.random_smooth_actions``: values in ``[-1, 1]``, change
 between adjacent steps bounded by ``max_delta`` per channel) is held for one control period and the
 measured (noisy) tip position at its end is recorded. The arrays follow the dataset convention of
-``docs/architecture.md``: ``actions (T, act)``, ``positions (T + 1, obs)``.
+``docs/concepts/architecture.md``: ``actions (T, act)``, ``positions (T + 1, obs)``.
 
 The paper's dataset: 20000 samples from alpha0 at about 3.3 Hz (period 0.3 s).
 """
@@ -46,8 +46,20 @@ def collect(plant: Any, params: Any, key, n_samples: int = DEFAULT_SAMPLES, max_
         key: PRNG key; split into the actuation key and the plant-noise key.
         n_samples: number of actions ``T``.
         max_delta: bound on ``|a_t - a_{t-1}|`` per channel.
+
     Returns:
-        ``(actions (T, act), positions (T + 1, obs))`` as jax arrays.
+        ``(actions (T, act), positions (T + 1, obs))`` as jax arrays: ``positions[0]`` is the noise-free
+        rest position, ``positions[t + 1]`` the measured position (mm for the four-chamber robot) at the
+        end of the period in which ``actions[t]`` was held.
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> actions, positions = jaxsoft.collect(plant, jaxsoft.named_robot("alpha0"), jax.random.PRNGKey(0),
+        ...                                      n_samples=100)
+        >>> actions.shape, positions.shape
+        ((100, 2), (101, 2))
+        >>> meta = jaxsoft.save_dataset("data/alpha0.npz", actions, positions, robot="alpha0", period_s=0.3)
     """
     return _collect_one(plant, params, key, int(n_samples), float(max_delta))
 
@@ -71,12 +83,16 @@ def collect_batch(
     """Datasets from a population of robots at once (``jax.vmap`` over the parameter pytree's leading axis).
 
     Args:
+        plant: static plant (e.g. ``FourChamberRobot(period_s=0.3)``).
         params: robot parameters with a leading axis of size ``R`` (e.g. ``jaxsoft.stack_params``).
+        key: PRNG key; split into the actuation keys and one plant-noise key per robot.
+        n_samples: number of actions ``T`` per robot.
+        max_delta: bound on ``|a_t - a_{t-1}|`` per channel.
         shared_actions: drive every robot with the same actuation sequence (as in the paper's Fig. 5-B,
             which compares robots under one sequence); otherwise each robot gets its own.
-        Other arguments as :func:`collect`.
+
     Returns:
-        ``(actions (R, T, act), positions (R, T + 1, obs))``.
+        ``(actions (R, T, act), positions (R, T + 1, obs))`` as jax arrays, per robot as :func:`collect`.
     """
     n_robots = jax.tree_util.tree_leaves(params)[0].shape[0]
     k_act, k_plant = jax.random.split(key)

@@ -66,7 +66,15 @@ def workspace_of(positions: Any) -> dict:
 
 @dataclasses.dataclass(frozen=True)
 class Dataset:
-    """A loaded dataset: ``actions (T, act)``, ``positions (T + 1, obs)`` (mm) and the metadata dict."""
+    """A loaded dataset: ``actions (T, act)``, ``positions (T + 1, obs)`` (mm) and the metadata dict.
+
+    Attributes:
+        actions: ``(T, act)`` float64, ``actions[t]`` held during period ``t``, each in ``[-1, 1]``.
+        positions: ``(T + 1, obs)`` float64 (mm): ``positions[0]`` measured before any action,
+            ``positions[t + 1]`` at the end of period ``t``.
+        metadata: the JSON metadata (``robot``, ``period_s`` in s, ``seed``, ``source``, ``n_samples``,
+            ``workspace``, ...; see the module docstring).
+    """
 
     actions: np.ndarray
     positions: np.ndarray
@@ -139,13 +147,21 @@ def save_dataset(
     source: str = "simulation",
     extra: dict | None = None,
 ) -> dict:
-    """Write a dataset file (atomically). Returns the metadata written.
+    """Write a dataset file (atomically).
 
     Args:
         path: output ``.npz`` path (parent folders are created).
         actions: ``(T, act)`` in ``[-1, 1]``.
         positions: ``(T + 1, obs)`` mm.
-        robot, period_s, seed, source, extra: metadata (see the module docstring).
+        robot: the robot's name (e.g. ``"alpha0"``), recorded as ``metadata["robot"]``.
+        period_s: the control period the data were taken at (s).
+        seed: the seed of the collection, or ``None`` (the rig).
+        source: where the data come from (``"simulation"``, ``"rig"``, ``"plant"``).
+        extra: further metadata keys (e.g. ``{"max_delta": 0.1}``); none may overwrite a standard key.
+
+    Returns:
+        The metadata dict written (the standard keys, ``extra``, ``complete`` and ``workspace``).
+
     Raises:
         DatasetError: the arrays do not follow the convention (checked as the loader checks them).
     """
@@ -194,10 +210,23 @@ def load_dataset(
         expected_period_s: if given, the metadata's ``period_s`` must match it (to 1e-6 s).
         expected_dims: if given, ``(obs_dim, act_dim)`` the arrays must have.
         min_samples: the least number of samples ``T`` accepted.
+
+    Returns:
+        A :class:`Dataset`: ``actions (T, act)``, ``positions (T + 1, obs)`` (float64; mm for the
+        four-chamber robot) and the metadata dict.
+
     Raises:
         DatasetError: the file is missing or not a dataset, an array is missing or has the wrong shape
             or non-finite values, the metadata is missing keys, disagrees with the arrays, or names
             another robot / period than expected. The message names what is wrong.
+
+    Examples:
+        >>> import jaxsoft
+        >>> data = jaxsoft.load_dataset("data/alpha0.npz", expected_period_s=0.3)   # jaxsoft collect's file
+        >>> data.actions.shape[0] + 1 == data.positions.shape[0]
+        True
+        >>> data.robot, data.period_s
+        ('alpha0', 0.3)
     """
     where = str(path)
     if not Path(path).is_file():
@@ -263,6 +292,20 @@ class DatasetWriter:
 
     The file is rewritten atomically every ``flush_every`` samples and on ``close``; metadata
     ``complete`` is true only after ``close`` without an exception.
+
+    Args:
+        path: output ``.npz`` path (parent folders are created on the first flush).
+        robot: the robot's name, recorded as ``metadata["robot"]``.
+        period_s: the control period (s).
+        first_position: ``(obs,)`` position measured before the first action (mm); it fixes ``obs``.
+        seed: the seed of the collection, or ``None`` (the rig).
+        source: where the data come from (``"plant"`` by default, ``"rig"``, ``"simulation"``).
+        flush_every: samples between two rewrites of the file.
+        extra: further metadata keys (e.g. ``{"max_delta": 0.1}``).
+
+    Raises:
+        DatasetError: ``first_position`` is not finite; later, from :meth:`append`, a sample of the wrong
+            shape or not finite.
     """
 
     def __init__(

@@ -335,8 +335,42 @@ def train_lstm(
     *,
     progress: bool = True,
 ) -> TrainResult:
-    """Train one LSTM controller on a run (see the module docstring); returns a :class:`TrainResult`.
-    A streaming configuration is trained by truncated BPTT (:mod:`jaxsoft.learn._train_stream`)."""
+    """Train one LSTM controller on a run (see the module docstring).
+
+    A streaming configuration is trained by truncated BPTT (:mod:`jaxsoft.learn._train_stream`).
+
+    Args:
+        config: the network's ``LSTMConfig``; its ``obs_dim`` and ``act_dim`` must match the data.
+        positions: ``(T + 1, obs)`` measured positions (mm for the four-chamber robot), as a dataset's.
+        actions: ``(T, act)`` actions in ``[-1, 1]``; ``actions[t]`` held between ``positions[t]`` and
+            ``positions[t + 1]``.
+        train_config: optimisation settings (learning rate, batch, epochs, patience, split, seed).
+        progress: show a tqdm bar (one tick per epoch).
+
+    Returns:
+        A :class:`TrainResult`: ``params`` (the ``LSTMParams`` of the best validation epoch, with the
+        training split's normalisation), the loss ``history``, ``best_epoch``, ``epochs_run``, the
+        validation and test errors (% of the actuation range) and timings; ``summary()`` gives a
+        JSON-ready dict.
+
+    Raises:
+        DatasetError: arrays whose shapes do not follow the dataset convention or ``config``, or too few
+            samples for the window and the split (less than one training batch, or an empty validation
+            or test part).
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> actions, positions = jaxsoft.collect(plant, jaxsoft.named_robot("alpha0"), jax.random.PRNGKey(0),
+        ...                                      n_samples=400)
+        >>> config = jaxsoft.LSTMConfig(layers=1, window=4, hidden=16)    # small; the paper's 4-10-128-0.1
+        >>> result = jaxsoft.train_lstm(config, positions, actions, jaxsoft.TrainConfig(max_epochs=2),
+        ...                             progress=False)
+        >>> result.epochs_run
+        2
+        >>> path = jaxsoft.save_checkpoint("runs/small/lstm.msgpack", config, result.params,
+        ...                                extra=result.summary())
+    """
     if config.streaming:
         from ._train_stream import train_streaming_lstm
 

@@ -81,8 +81,22 @@ def closed_loop(
         ctrl_params: the controller's parameter pytree (no leading axis).
         targets: ``(T, obs)`` desired positions; ``targets[t]`` is the target of tick ``t`` (``p_{t+1}``).
         key: PRNG key of the plant noise; split into one key per tick.
+
     Returns:
-        :class:`ClosedLoopResult`.
+        :class:`ClosedLoopResult`: ``p0 (obs,)``, the measured and the noise-free ``positions (T, obs)``
+        (row ``t`` at the end of tick ``t``, to compare with ``targets[t]``) and the ``actions (T, act)``.
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> controller, params = jaxsoft.build_controller("kinematics", jaxsoft.BuildSpec(pos_scale=30.47))
+        >>> targets = jaxsoft.trajectory("A", 400)                               # (400, 2) mm
+        >>> run = jax.jit(jaxsoft.closed_loop, static_argnums=(0, 1))
+        >>> robot = jaxsoft.named_robot("alpha0")
+        >>> result = run(plant, controller, robot, params, targets, jax.random.PRNGKey(0))
+        >>> result.positions.shape, result.actions.shape
+        ((400, 2), (400, 2))
+        >>> error = jaxsoft.summarise(jaxsoft.step_errors_pct(result.positions, targets))  # % of 60.94 mm
     """
     plant_state = plant.init(robot_params)
     p0 = plant.position(robot_params, plant_state)
@@ -159,20 +173,41 @@ def closed_loop_batch(
     """Many closed-loop runs, vmapped in chunks of ``chunk`` runs (host loop over chunks).
 
     Args:
-        plant, controller: as :func:`closed_loop` (static).
+        plant: static plant, as :func:`closed_loop`.
+        controller: static controller, as :func:`closed_loop`.
         robot_params: robot parameters, leading axis ``N`` on leaves whose ``robot_axes`` entry is 0.
         ctrl_params: controller parameters, leading axis ``N`` where ``ctrl_axes`` is 0, shared where it
-            is ``None`` (e.g. ``HybridParams(offline=None, online=None, w=0, switch_step=0)``).
-        targets: ``(N, T, obs)``.
+            is ``None`` (e.g. ``HybridParams(offline=None, online=None, w=0, switch_step=None)``: one
+            ``w`` per run, the weights shared).
+        targets: ``(N, T, obs)`` targets (the plant's units, mm or rad).
         keys: ``(N, 2)`` PRNG keys, one per run (never reuse one across runs you want independent).
-        robot_axes, ctrl_axes: ``in_axes`` prefix pytrees (entries 0 or ``None``).
+        robot_axes: ``in_axes`` prefix pytree of ``robot_params`` (entries 0 or ``None``).
+        ctrl_axes: ``in_axes`` prefix pytree of ``ctrl_params`` (entries 0 or ``None``).
         chunk: runs per compiled call; the last chunk is padded by repeating its last run.
         pad: keep ``chunk`` runs per call even when fewer than ``chunk`` runs are given (padded the same
             way), so calls of different sizes share one compiled function; by default a call of ``N <
             chunk`` runs compiles for ``N``.
         progress: called as ``progress(done, total)`` after every chunk.
+
     Returns:
-        :class:`ClosedLoopResult` of numpy arrays with a leading axis ``N``.
+        :class:`ClosedLoopResult` of numpy arrays with a leading axis ``N`` (``positions (N, T, obs)``,
+        ``actions (N, T, act)``, ...).
+
+    Raises:
+        ValueError: an axis other than 0 or ``None``, or a number of keys or of batched parameter rows
+            that differs from the number of target sequences.
+
+    Examples:
+        >>> import jax, numpy as np, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> controller, params = jaxsoft.build_controller("kinematics", jaxsoft.BuildSpec(pos_scale=30.47))
+        >>> robots = jaxsoft.sample_variants(jax.random.PRNGKey(1), 8)           # 8 robots of the mold
+        >>> targets = np.broadcast_to(jaxsoft.trajectory("A", 400), (8, 400, 2))
+        >>> keys = jax.random.split(jax.random.PRNGKey(0), 8)
+        >>> res = jaxsoft.closed_loop_batch(plant, controller, robots, params, targets, keys,
+        ...                                 ctrl_axes=None, chunk=8)          # params shared by every run
+        >>> res.positions.shape
+        (8, 400, 2)
     """
     _check_axes(robot_axes)
     _check_axes(ctrl_axes)

@@ -39,14 +39,43 @@ def run_key(base_key, robot_id, trial, stream):
         robot_id: the robot's integer id (population index, or a named robot's offset index).
         trial: the trial's index.
         stream: what else tells runs of the same robot and trial apart (e.g. the trajectory's index).
+
     Returns:
-        A PRNG key ``(2,)``.
+        A PRNG key ``(2,)``: ``fold_in(fold_in(fold_in(base_key, robot_id), trial), stream)``.
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> base = jax.random.PRNGKey(0)                                        # the study's seed
+        >>> key = jaxsoft.run_key(base, robot_id=3, trial=1, stream=0)          # robot 3, trial 1, traj. A
+        >>> key.shape
+        (2,)
     """
     return jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(base_key, robot_id), trial), stream)
 
 
 def run_keys(base_key, robot_ids, trials, streams) -> np.ndarray:
-    """:func:`run_key` of many runs at once: ``(N, 2)`` keys for equal-length integer sequences."""
+    """:func:`run_key` of many runs at once.
+
+    Args:
+        base_key: the study's base PRNG key (from its seed).
+        robot_ids: ``(N,)`` integer robot ids (any sequence or array of ints >= 0).
+        trials: ``(N,)`` trial indices.
+        streams: ``(N,)`` stream indices (e.g. the trajectory's index).
+
+    Returns:
+        ``(N, 2)`` uint32 numpy keys, row ``i`` equal to ``run_key(base_key, robot_ids[i], trials[i],
+        streams[i])``; ``(0, 2)`` for ``N = 0``.
+
+    Raises:
+        ValueError: the three sequences differ in length.
+
+    Examples:
+        >>> import jax, jaxsoft
+        >>> keys = jaxsoft.run_keys(jax.random.PRNGKey(0), robot_ids=[0, 0, 1, 1], trials=[0, 1, 0, 1],
+        ...                         streams=[0, 0, 0, 0])                      # 2 robots x 2 trials
+        >>> keys.shape
+        (4, 2)
+    """
     ids = [np.asarray(x, np.int64).ravel() for x in (robot_ids, trials, streams)]
     n = {len(x) for x in ids}
     if len(n) != 1:
@@ -119,16 +148,42 @@ def run_grid(
     """Run ``N`` closed loops (one per row of ``keys``) in compiled, vmapped chunks.
 
     Args:
-        plant, controller: static plant and controller (as :func:`jaxsoft.closed_loop`).
+        plant: static plant (as :func:`jaxsoft.closed_loop`).
+        controller: static controller (as :func:`jaxsoft.closed_loop`).
         robots: robot parameters with a leading axis ``N`` where ``robot_axes`` is 0.
         ctrl_params: controller parameters with a leading axis ``N`` where ``ctrl_axes`` is 0 (shared leaves
             such as network weights under ``None``).
         targets: ``N`` target sequences ``(T_i, obs)``, of any lengths (padded to the longest), or an array
             ``(N, T, obs)``.
         keys: ``(N, 2)`` plant-noise keys, e.g. from :func:`run_keys`.
-        robot_axes, ctrl_axes, chunk, pad, progress: as :func:`jaxsoft.closed_loop_batch`.
+        robot_axes: ``in_axes`` prefix pytree of ``robots`` (entries 0 or ``None``).
+        ctrl_axes: ``in_axes`` prefix pytree of ``ctrl_params`` (entries 0 or ``None``).
+        chunk: runs per compiled call (as :func:`jaxsoft.closed_loop_batch`).
+        pad: keep ``chunk`` runs per call even for fewer runs (as :func:`jaxsoft.closed_loop_batch`).
+        progress: called as ``progress(done, total)`` after every chunk.
+
     Returns:
-        :class:`GridResult` (numpy arrays).
+        :class:`GridResult` (numpy arrays): ``positions``, ``true_positions``, ``actions`` and ``targets``
+        ``(N, T_max, ...)`` and each run's ``n_targets (N,)``; ``step_errors(i)`` and ``errors(idx)``
+        give the per-step errors (%) over each run's own targets.
+
+    Raises:
+        ValueError: no runs, an empty target sequence, or sizes that do not agree (as
+            :func:`jaxsoft.closed_loop_batch`).
+
+    Examples:
+        >>> import jax, numpy as np, jaxsoft
+        >>> plant = jaxsoft.FourChamberRobot(period_s=0.3)
+        >>> config, lstm_params, _ = jaxsoft.load_checkpoint("runs/lstm/lstm.msgpack")
+        >>> w = np.array([0.0, 0.1, 0.5, 1.0])                                 # one w per run
+        >>> controller, params = jaxsoft.make_hybrid(config, lstm_params, w=w, pos_scale=30.47)
+        >>> axes = jaxsoft.HybridParams(offline=None, online=None, w=0, switch_step=None)
+        >>> robots = jaxsoft.named_robots(["alpha0"] * 4)
+        >>> keys = jaxsoft.run_keys(jax.random.PRNGKey(0), [0] * 4, [0] * 4, [0] * 4)  # the same noise
+        >>> targets = [jaxsoft.trajectory("A", 400)] * 4
+        >>> grid = jaxsoft.run_grid(plant, controller, robots, params, targets, keys, ctrl_axes=axes)
+        >>> grid.positions.shape, grid.step_errors(0).shape                   # errors in % of 60.94 mm
+        ((4, 400, 2), (400,))
     """
     padded, n_targets = pad_targets(list(targets))
     res = closed_loop_batch(plant, controller, robots, ctrl_params, padded, keys, robot_axes=robot_axes,

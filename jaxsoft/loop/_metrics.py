@@ -34,9 +34,11 @@ def tracking_errors_pct(positions, targets, workspace, xp=jnp):
     """The one definition of the tracking error: ``100 |p - target| / workspace`` per step (%).
 
     Args:
-        positions, targets: ``(..., T, obs)`` arrays in the plant's units (mm, rad); broadcastable.
+        positions: ``(..., T, obs)`` measured positions in the plant's units (mm, rad).
+        targets: ``(..., T, obs)`` targets, same units; broadcastable against ``positions``.
         workspace: the working-space size in the same units.
         xp: the array module, ``jax.numpy`` (default; usable inside ``jit``) or ``numpy``.
+
     Returns:
         ``(..., T)`` errors in % of the working space.
     """
@@ -50,8 +52,9 @@ def step_errors_pct(positions, targets, workspace: float | None = None) -> np.nd
         positions: ``(..., T, obs)`` measured positions (mm or rad).
         targets: ``(..., T, obs)`` targets, same units (broadcastable).
         workspace: the working-space size; default 60.94 mm when ``obs == 2``, 2.4 rad when ``obs == 1``.
+
     Returns:
-        ``(..., T)`` errors in %.
+        ``(..., T)`` float64 numpy errors, ``100 |p - target| / workspace`` (% of the working space).
     """
     positions = np.asarray(positions, np.float64)
     targets = np.asarray(targets, np.float64)
@@ -61,6 +64,14 @@ def step_errors_pct(positions, targets, workspace: float | None = None) -> np.nd
 
 
 def summarise(errors_pct) -> dict:
-    """``{"mean": ..., "std": ..., "n_steps": ...}`` over every element of ``errors_pct`` (percent)."""
+    """The table entry of a group: mean and standard deviation over every step of every run.
+
+    Args:
+        errors_pct: per-step errors (%) of any shape, e.g. ``(runs, T)`` from :func:`step_errors_pct`.
+
+    Returns:
+        ``{"mean": float, "std": float, "n_steps": int}`` over every element of ``errors_pct`` (mean and
+        std in %; the std is the population std, ``ddof = 0``).
+    """
     e = np.asarray(errors_pct, np.float64).ravel()
     return {"mean": float(e.mean()), "std": float(e.std()), "n_steps": int(e.size)}

@@ -13,7 +13,7 @@ function of the sweep configuration), :func:`to_global` hands each device only i
     JAXSOFT_COORDINATOR=host0:8476 JAXSOFT_NUM_PROCESSES=2 JAXSOFT_PROCESS_ID=<0 or 1> \\
         jaxsoft sweep --distributed ...
 
-(:func:`initialize_distributed` reads these variables; see ``docs/sweeps.md``.)
+(:func:`initialize_distributed` reads these variables; see ``docs/how-to/sweep.md``.)
 """
 
 from __future__ import annotations

@@ -8,9 +8,10 @@
 # JAX_WHEELS=dir installs jax[cuda12] from there with --no-index). Writes OUT_DIR/bench.json,
 # OUT_DIR/sweep/ and OUT_DIR/gpu_check.json (default OUT_DIR: results/gpu_check).
 #
-# Goal on paper (docs/benchmarks.md): >= 1,000,000 closed-loop robot-steps/s on one H100. One hybrid tick
-# of the 4-10-128 LSTM is 9.3 MFLOP, so 1e6 robot-steps/s is 9.3 TFLOP/s of matrix products: about 14 % of
-# an H100's 67 TFLOP/s FP32 (and a few % at TF32); the plant and the 2x2 kinematics fit add under 1 %.
+# Goal on paper (docs/measurements/benchmarks.md): >= 1,000,000 closed-loop robot-steps/s on one H100.
+# One hybrid tick of the 4-10-128 LSTM is 9.3 MFLOP, so 1e6 robot-steps/s is 9.3 TFLOP/s of matrix
+# products: about 14 % of an H100's 67 TFLOP/s FP32 (and a few % at TF32); the plant and the 2x2
+# kinematics fit add under 1 %.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/gpu_check}"

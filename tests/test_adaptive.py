@@ -189,7 +189,7 @@ def test_grad_of_the_plant_rollout_wrt_w_matches_finite_differences():
     a per-tick schedule of w, against central differences along the scalar-w direction and a random one.
 
     The ridge solver: its closed loop is smooth in w. The iterative Adam solver's gradient is exact too, but
-    its loss is rough in w (docs/adaptive.md), so no finite-difference step agrees everywhere."""
+    its loss is rough in w (docs/concepts/adaptive.md), so no finite-difference step agrees everywhere."""
     from jaxsoft.plants import named_robot, plant_entry
     from jaxsoft.studies.adapt._gradients import ScheduledHybridController, _robot_loss_fn
 

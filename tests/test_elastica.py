@@ -2,7 +2,7 @@
 
 Runs only where PyElastica is installed (``pip install ".[elastica]"``). Short on purpose: a 20-element
 rod, a few simulated seconds; the first run also pays numba's compilation of PyElastica (about 20-40 s).
-The tolerances come from the figures measured in ``docs/elastica.md``.
+The tolerances come from the figures measured in ``docs/measurements/rods.md``.
 """
 
 import math

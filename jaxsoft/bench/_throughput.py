@@ -357,9 +357,10 @@ def python_loop_throughput(setup: ClosedLoopSetup, robots: int, ticks: int) -> d
 def run_benchmarks(quick: bool = False, batches: Sequence[int] | None = None, ticks: int | None = None,
                    lstm_label: str = "4-10-128", log: Callable[[str], None] | None = None,
                    plant_model: str = "memory", devices: int | None = None) -> dict:
-    """The figures of ``jaxsoft bench`` as one JSON-ready dict (see docs/benchmarks.md); ``plant_model``
-    selects the four-chamber plant (``"memory"`` or ``"quasi_static"``). ``devices`` (default: every local
-    device) is the number of devices the sharded closed loop also runs on, when more than one."""
+    """The figures of ``jaxsoft bench`` as one JSON-ready dict (see docs/measurements/benchmarks.md);
+    ``plant_model`` selects the four-chamber plant (``"memory"`` or ``"quasi_static"``). ``devices``
+    (default: every local device) is the number of devices the sharded closed loop also runs on, when more
+    than one."""
     log = log or (lambda msg: None)
     batches = tuple(batches or (1, 64, 256, 1024))
     ticks = ticks or (10 if quick else 50)

@@ -1,6 +1,6 @@
 """``jaxsoft adapt``: the adaptive hybrid weight, gradients w.r.t. ``w``, the LSTM fine-tuned through the
-population (see docs/adaptive.md). Prints one JSON object; ``--out DIR`` also writes ``adapt.json`` and the
-``w_t`` figure there.
+population (see docs/concepts/adaptive.md). Prints one JSON object; ``--out DIR`` also writes
+``adapt.json`` and the ``w_t`` figure there.
 
 Examples::
 

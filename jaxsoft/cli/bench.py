@@ -1,4 +1,5 @@
-"""``jaxsoft bench``: closed-loop hybrid throughput and its baselines, as one JSON object (docs/benchmarks.md)."""
+"""``jaxsoft bench``: closed-loop hybrid throughput and its baselines, as one JSON object
+(docs/measurements/benchmarks.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""``jaxsoft sweep``: vmapped sweeps over w and robot variants, written chunk by chunk (see docs/sweeps.md).
+"""``jaxsoft sweep``: vmapped sweeps over w and robot variants, written chunk by chunk (see
+docs/how-to/sweep.md).
 
 Examples::
 

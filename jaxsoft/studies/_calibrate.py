@@ -41,13 +41,24 @@ class CalibrationSpec:
 
 
 def calibration_figures(spec: CalibrationSpec = CalibrationSpec(), plant: FourChamberRobot | None = None) -> dict:
-    """Compute the calibration figures. Returns a JSON-ready dict with ``workspace_mm`` ([x, y] span),
-    the reach to each side, ``alpha_vs_alpha0_mm``, ``beta_vs_alpha0_mm``, per-robot distances, alpha0's
-    ``hysteresis_pct``, ``hysteresis_slow_pct``, ``creep_pct`` and ``rise_time_s``, the plant ``model``,
-    and ``bands`` (value, target, low, high, unit, ok) for each checked figure. The memory figures are
-    checked only for ``model="memory"`` (the quasi-static plant has no memory by design); and, unchecked,
-    the memory ``fingerprint`` (``jaxsoft.fingerprint``: FIR shares per lag, cubic-map residual, ARX errors)
-    of alpha0 on the working-space run and, in short, of every named robot on the shared sequence."""
+    """Compute the calibration figures (``jaxsoft calibrate``): the named robots against the paper's
+    physical facts and the memory figures against their bands.
+
+    Args:
+        spec: the protocol (samples, sequence length, period in s, ``max_delta``, seed).
+        plant: the four-chamber plant to calibrate; ``None`` is ``FourChamberRobot(period_s=spec.period_s)``
+            (the memory model).
+
+    Returns:
+        A JSON-ready dict with ``workspace_mm`` ([x, y] span), the reach to each side,
+        ``alpha_vs_alpha0_mm``, ``beta_vs_alpha0_mm``, per-robot distances, alpha0's ``hysteresis_pct``,
+        ``hysteresis_slow_pct``, ``creep_pct`` and ``rise_time_s``, the plant ``model``, and ``bands``
+        (value, target, low, high, unit, ok) for each checked figure. The memory figures are checked only
+        for ``model="memory"`` (the quasi-static plant has no memory by design); and, unchecked, the
+        memory ``fingerprint`` (``jaxsoft.fingerprint``: FIR shares per lag, cubic-map residual, ARX
+        errors) of alpha0 on the working-space run and, in short, of every named robot on the shared
+        sequence.
+    """
     plant = FourChamberRobot(period_s=spec.period_s) if plant is None else plant
     key = jax.random.PRNGKey(spec.seed)
     k_ws, k_ws_noise, k_cmp, k_cmp_noise = jax.random.split(key, 4)

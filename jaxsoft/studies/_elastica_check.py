@@ -1,5 +1,6 @@
 """A check of ``SoftArm`` (the PRB chain) against the PyElastica rod :class:`jaxsoft.ElasticaArm`: static bend,
-step response, first modes and one closed loop (``experiments/elastica_check.py``, ``docs/elastica.md``).
+step response, first modes and one closed loop (``experiments/elastica_check.py``,
+``docs/measurements/rods.md``).
 """
 
 from __future__ import annotations

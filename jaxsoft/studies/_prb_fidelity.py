@@ -15,9 +15,9 @@ on the held-out sequence, the RMS tip-angle difference (% of the 2.4 rad working
 
 Each analytic model is also scored after scaling its response by its best static gain
 (``*_gain_matched``): what is left is the dynamics (lag, overshoot), apart from the static stiffness in
-which the rod carries its own ``1 / n`` discretisation error (``docs/elastica.md``).
+which the rod carries its own ``1 / n`` discretisation error (``docs/measurements/rods.md``).
 
-The fitted damping rates are what the arm's damping is chosen from (``docs/elastica.md``): the rod is
+The fitted damping rates are what the arm's damping is chosen from (``docs/measurements/rods.md``): the rod is
 damped at ``ArmParams.damping_rate`` (an assumption about the material, 2.8 1/s), and the question the fit
 answers is which PRB damping reproduces a rod damped so.
 

@@ -1,7 +1,7 @@
 """The paper's simulation study (section V-D): hybrid vs CC controller on 25 simulated 1-DOF arms.
 
-Protocol (``docs/sim_study.md``; the paper and the authors' sister code where they say, stated choices
-where they do not):
+Protocol (``docs/concepts/sim-study.md``; the paper and the authors' sister code where they say, stated
+choices where they do not):
 
 1. **Data**: 1000 control periods (1 Hz) of random smooth actuation on the nominal arm (E 10 kPa,
    nu 0.5; the 4-link PRB chain ``SoftArm()``, actuation noise +-0.05): a random walk with steps of at
@@ -456,13 +456,14 @@ def run_sim_study(
         out_dir: if given, ``sim_study.png`` (Fig. 11 style) is written there.
         progress: print one line per stage.
         config: overrides ``quick``.
+
     Returns:
         ``{"Hybrid": {"mean", "std"}, "CC": {...}, "LSTM": {...}`` (percent of 2.4 rad), ``"per_arm"``
-        (list of ``{"E_pa", "nu", "stiffness_ratio_to_nominal", "Hybrid", "CC", "LSTM"}``), ``"diverged_runs"``
-        per controller (runs whose plant went non-finite, left out of the figures), ``"diagnostics"``
-        (see :class:`SimStudyConfig`; empty in the quick run), ``"paper"``, ``"definition"``, ``"config"``
-        (protocol, identified ``B, C, K``, chosen ``I``, the tuning grid's errors, LSTM training summary,
-        timings) and ``"figure"`` (path or ``None``).
+        (list of ``{"E_pa", "nu", "stiffness_ratio_to_nominal", "Hybrid", "CC", "LSTM"}``),
+        ``"diverged_runs"`` per controller (runs whose plant went non-finite, left out of the figures),
+        ``"diagnostics"`` (see :class:`SimStudyConfig`; empty in the quick run), ``"paper"``,
+        ``"definition"``, ``"config"`` (protocol, identified ``B, C, K``, chosen ``I``, the tuning grid's
+        errors, LSTM training summary, timings) and ``"figure"`` (path or ``None``).
     """
     cfg = config if config is not None else (SimStudyConfig.quick() if quick else SimStudyConfig())
     t_start = time.perf_counter()

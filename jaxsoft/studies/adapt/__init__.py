@@ -1,7 +1,7 @@
 """Beyond the paper: the adaptive hybrid weight, gradients of the tracking error w.r.t. ``w``, and the LSTM
 fine-tuned through the plant population.
 
-:func:`run_adapt_study` returns one JSON-ready dict (see docs/adaptive.md for every field):
+:func:`run_adapt_study` returns one JSON-ready dict (see docs/concepts/adaptive.md for every field):
 
 * evaluation on the named robots and ``variants`` beta-like variants (trajectories x trials, the same plant
   noise key for every controller of a run): the LSTM alone, the fixed hybrid on a grid of ``w`` (the paper's

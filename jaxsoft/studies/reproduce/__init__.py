@@ -120,8 +120,20 @@ def reproduce(
             experiments (``PAPER_STAGES``), ``STAGES`` for every stage beyond them as well.
         force: recompute stages even when cached.
         log: progress sink (default: print to stderr).
+
     Returns:
-        the ``results.json`` dict.
+        the ``results.json`` dict (every stage's figures beside the paper's, timings, ``plant_models``);
+        ``OUT/report.md``, ``OUT/results.json`` and the figures are written as well.
+
+    Raises:
+        ConfigError: an unknown stage name.
+
+    Examples:
+        >>> import jaxsoft
+        >>> quick = jaxsoft.ReproduceConfig.quick_config()                    # the few-minute smoke run
+        >>> results = jaxsoft.reproduce("results/quick", quick, stages=("collect", "train", "fig5b"))
+        >>> results["plant_models"]
+        ['memory']
     """
     config = ReproduceConfig.full() if config is None else config
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -68,7 +68,8 @@ class ReproduceConfig:
         n_samples: samples collected from alpha0.
         period_s: control period of data collection and of Tables 2 and 4 (s).
         lstm: LSTM configuration as ``layers-window-hidden-dropout`` (Table 1's label).
-        max_epochs, patience: LSTM training budget (Adam 1e-3, batch 64 as the authors' sister code).
+        max_epochs: the LSTM's training budget in epochs (Adam 1e-3, batch 64 as the authors' sister code).
+        patience: epochs without a new best validation loss before the LSTM's training stops.
         table1_configs: labels of the Table 1 configurations.
         table1_max_epochs: training budget of each Table 1 configuration.
         table1_samples: samples (from the start of the collected run) Table 1 trains on.
@@ -76,7 +77,10 @@ class ReproduceConfig:
         n_targets: targets of trajectories A and B (Table 2).
         table3_periods_s: control periods of Table 3 with their labels.
         table3_targets: target counts of Table 3 at ``period_s``.
-        calib_workspace_samples, calib_compare_steps: Fig. 5B protocol.
+        calib_workspace_samples: Fig. 5B protocol: random smooth actuation samples on alpha0 for the
+            working space.
+        calib_compare_steps: Fig. 5B protocol: length of the shared actuation sequence for the
+            robot-to-robot distances.
         chunk: most runs per compiled closed-loop call.
         plant_models: the four-chamber plant models to run every table on (``FourChamberRobot(model=...)``);
             the first is the main one (top-level figures of ``results.json``, ``OUT/``), each other one is

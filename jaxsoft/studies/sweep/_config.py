@@ -73,9 +73,11 @@ class SweepConfig:
         robots: named robots (``alpha0`` ... ``beta3``), four-chamber only.
         variants: number of beta-like variants drawn from ``variant_seed`` (four-chamber), or of arms
             drawn uniformly from the ``arm_e_pa`` x ``arm_nu`` box (arm, with ``arm_sampling="uniform"``).
-        variant_seed, spread: the sampler's seed and relative spread (``None``: the mold's).
-        arm_e_pa, arm_nu: for the arm, the grid values (``arm_sampling="grid"``) or the ``(low, high)``
-            ranges (``"uniform"``) of Young's modulus (Pa) and Poisson's ratio.
+        variant_seed: the sampler's seed (an int >= 0).
+        spread: the sampler's relative spread (``None``: the mold's, 0.35).
+        arm_e_pa: for the arm, the grid values (``arm_sampling="grid"``) or the ``(low, high)`` range
+            (``"uniform"``) of Young's modulus (Pa).
+        arm_nu: for the arm, the grid values or the ``(low, high)`` range of Poisson's ratio.
         arm_sampling: ``"grid"`` (every pair, E-major) or ``"uniform"``.
         trajectories: trajectory names (``A``, ``B`` for the four-chamber robot; ``arm`` for the arm).
         n_targets: targets per trajectory (control ticks per run).
@@ -87,8 +89,8 @@ class SweepConfig:
         memory_scales: memory strengths ``m`` (``jaxsoft.scale_memory``: 0 = no creep or hysteresis, 1 = the
             robots themselves, 2 = twice) applied to every robot of the four-chamber population, each a
             population of its own (``m=0.5``, ...); empty: the robots as they are.
-        cc_samples, cc_steps: the CC's identification run (samples of alpha0) and its Adam steps
-            (``controller="cc"`` only).
+        cc_samples: samples of alpha0 in the CC's identification run (``controller="cc"`` only).
+        cc_steps: Adam steps of the CC's identification (``controller="cc"`` only).
     """
 
     plant: str = "four_chamber"

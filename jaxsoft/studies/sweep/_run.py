@@ -61,15 +61,40 @@ def run_sweep(
     (Slightly over 80 lines: the chunk loop and its disk-error handling read best in one place.)
 
     Args:
-        batch_variants, runs_per_call: variants per compiled call (memory knob; results do not depend on it).
+        config: the sweep (plant, controller, ``w`` values, population, trajectories, trials, LSTM source).
+        out_dir: the sweep's folder: a new one, or one holding the same sweep to resume.
+        batch_variants: variants per compiled call (memory knob; results do not depend on it); default
+            ``runs_per_call`` runs' worth.
+        runs_per_call: closed-loop runs per compiled call when ``batch_variants`` is not given.
         devices: devices of the variant mesh (default every device).
         progress: show a progress bar (one tick per chunk).
         combined: write ``results.csv`` with every row at the end.
         plot: write ``summary.png``.
         max_chunks: stop after computing this many chunks (for tests and for splitting a long sweep).
+        _write: the file writer (``(path, bytes) -> None``); tests replace it to simulate a full disk.
+
+    Returns:
+        A ``SweepResult``: ``out_dir``, ``n_variants``, ``n_chunks``, the chunks ``computed`` now and those
+        ``resumed`` (found finished), ``run_s`` (s) and ``summary`` (the finished sweep's summary dict,
+        also written as ``summary.json``; ``None`` while chunks are missing or on a process that does not
+        write).
+
     Raises:
         SweepError: ``out_dir`` holds another sweep (the differing fields are named), a corrupt chunk.
         SweepDiskError: a write failed (full disk); finished chunks are intact.
+
+    Examples:
+        >>> import jaxsoft
+        >>> from jaxsoft.studies.sweep import file_sha256
+        >>> ckpt = "runs/lstm/lstm.msgpack"                                      # jaxsoft train's
+        >>> lstm = {"checkpoint": ckpt, "sha256": file_sha256(ckpt)}
+        >>> config = jaxsoft.SweepConfig(weights=(0.0, 0.1, 0.5), variants=16, trials=1, n_targets=100,
+        ...                              chunk_variants=8, lstm=lstm)
+        >>> result = jaxsoft.run_sweep(config, "runs/sweep", progress=False)
+        >>> result.n_chunks, result.computed
+        (2, [0, 1])
+        >>> jaxsoft.run_sweep(config, "runs/sweep", progress=False).resumed      # a second call resumes
+        [0, 1]
     """
     from ...loop._sharding import is_writer
     from ._analysis import plot_summary, summarise_sweep  # the summary of a finished sweep

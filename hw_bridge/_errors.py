@@ -47,7 +47,8 @@ class RigSafetyStop(HardwareError):
 
 
 class LogDirectoryError(HardwareError, ValueError):
-    """A run's log folder already holds files (another run's log): refused, so two runs never mix."""
+    """A run's log folder already holds files (another run's log: refused, so two runs never mix), or it
+    cannot be created or written."""
 
 
 class CalibrationError(HardwareError):

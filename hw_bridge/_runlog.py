@@ -7,6 +7,7 @@ import math
 import os
 import platform
 import sys
+import tempfile
 import threading
 import time
 from typing import Any
@@ -15,14 +16,15 @@ import numpy as np
 
 from ._errors import LogDirectoryError
 
-__all__ = ["RunLog", "check_log_dir", "new_log_dir", "read_log"]
+__all__ = ["RunLog", "check_log_dir", "check_log_writable", "new_log_dir", "read_log"]
 
 
 def check_log_dir(directory: str | os.PathLike) -> None:
-    """Refuse a log folder that already holds anything (another run's log would be mixed with this one).
+    """Refuse a log folder that already holds anything (another run's log would be mixed with this one),
+    or one that cannot be created or written (:func:`check_log_writable`).
 
     Raises:
-        LogDirectoryError: the folder exists and is not empty, or the path is a file.
+        LogDirectoryError: the folder exists and is not empty, the path is a file, or it cannot be written.
     """
     path = os.fspath(directory)
     if os.path.isfile(path):
@@ -32,6 +34,32 @@ def check_log_dir(directory: str | os.PathLike) -> None:
         raise LogDirectoryError(f"log folder {path} is not empty ({', '.join(entries[:3])}"
                                 f"{', ...' if len(entries) > 3 else ''}): give a new or empty folder, "
                                 f"one per run")
+    check_log_writable(path)
+
+
+def check_log_writable(directory: str | os.PathLike, what: str = "log folder") -> None:
+    """Check, before any work, that the folder ``directory`` exists and is writable or can be created under
+    its nearest existing ancestor: a temporary file is made and removed there, so read-only and pseudo file
+    systems (``/proc``) are caught too; nothing is left behind.
+
+    Raises:
+        LogDirectoryError: one line naming ``what`` and the path, what is wrong with it and what to give.
+    """
+    path = os.fspath(directory)
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise LogDirectoryError(f"{what} {path} is a file; give a new or empty folder")
+    probe = path if os.path.isdir(path) else os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(probe) and os.path.dirname(probe) != probe:
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise LogDirectoryError(f"{what} {path}: {probe} is a file, not a folder; give a path in a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".hw_bridge-write-check.", dir=probe)
+    except OSError as exc:
+        raise LogDirectoryError(f"{what} {path}: cannot write in {probe} ({exc.strerror or exc}); give a path "
+                                f"in a writable folder") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def new_log_dir(root: str | os.PathLike, stamp: str) -> str:

@@ -8,16 +8,16 @@ shutdown path (a second Ctrl-C used to skip the vent and the log's finalisation)
 recorded and change nothing: the shutdown (vent, log) always runs to its end. SIGKILL still ends the
 process at once; the valve board's firmware watchdog then vents within 3 control periods.
 
-Signals that came while the ``jaxsoft`` command was still loading (recorded by :mod:`jaxsoft._early_signals`,
-whose handler is in place until this one replaces it) are taken over on entry: ``requested`` is then already
-True, so a Ctrl-C pressed before the imports were done stops the run before it opens any port.
+Signals that came while the ``jaxsoft`` command was still loading are taken over on entry: the command's
+loading-window handler (in place until this one replaces it) offers them through its
+``recorded_stop_signals()``. ``requested`` is then already True, so a Ctrl-C pressed before the imports
+were done stops the run before it opens any port.
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import sys
 import threading
 import time
 from typing import Self
@@ -65,10 +65,12 @@ class StopSignals:
                 self._previous[sig] = signal.signal(sig, self._handle)
             # Our handlers are in place first, then what the loading window recorded is read: a signal
             # arrives either before the swap (recorded there, taken over here) or after it (ours).
-            early = sys.modules.get("jaxsoft._early_signals")  # only loaded (and installed) by the command
-            if early is not None and any(early.is_recorder(h) for h in self._previous.values()):
-                self.received[:0] = early.received()
-                self.received_unix_s[:0] = early.received_times_unix_s()
+            recorder = next((h for h in self._previous.values()
+                             if callable(getattr(h, "recorded_stop_signals", None))), None)
+            if recorder is not None:
+                taken = list(recorder.recorded_stop_signals())  # [(signal number, time.time()), ...]
+                self.received[:0] = [sig for sig, _ in taken]
+                self.received_unix_s[:0] = [t for _, t in taken]
         return self
 
     def __exit__(self, *exc_info) -> None:

@@ -22,8 +22,9 @@ import signal
 import sys
 
 from jaxsoft import CLIError, JaxsoftError
-from jaxsoft.cli import check_output
 
+from ._errors import LogDirectoryError
+from ._runlog import check_log_writable
 from ._signals import StopSignals
 from .session import CONTROLLERS, DEFAULT_FAULT_KINDS, SessionConfig, run_session
 
@@ -138,7 +139,10 @@ def _config(args: argparse.Namespace) -> SessionConfig:
 def _check_log_location(log_dir: str | None) -> None:
     """Refuse, before any work, a log folder that cannot be created or written (one line, exit 2); the
     default one (``results/rig/<UTC time>``) is checked under the current folder."""
-    check_output(os.path.join("results", "rig") if log_dir is None else log_dir, "--log", folder=True)
+    try:
+        check_log_writable(os.path.join("results", "rig") if log_dir is None else log_dir, "--log")
+    except LogDirectoryError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,6 +1,6 @@
 """Stop requests that arrive while the ``jaxsoft`` command is still loading.
 
-Importing jaxsoft (JAX, XLA, the subcommand's modules) takes seconds, up to about 6 s on a loaded machine.
+Importing jaxsoft (JAX, XLA, the subcommand's modules) takes seconds: 2-6 s, and more on a loaded machine.
 A Ctrl-C in that window used to raise a ``KeyboardInterrupt`` wherever the interpreter happened to be: in
 the middle of an import (a traceback, exit -2 or 1), or inside a garbage-collector callback of JAX's, where
 Python swallows it (an "Exception ignored" traceback, and the command then ran as if nothing had happened).
@@ -8,8 +8,9 @@ Python swallows it (an "Exception ignored" traceback, and the command then ran a
 While :func:`install`'s handler is in place, SIGINT, SIGTERM and SIGHUP are only *recorded* (nothing is
 raised, so nothing can be swallowed); the command checks :func:`requested` once its imports are done and,
 if a stop came, ends before doing anything (:mod:`jaxsoft.cli`'s ``main``: one line, exit 128 + the signal
-number). A command that guards its own run (``jaxsoft rig``: :class:`hw_bridge.StopSignals`) takes the
-recorded signals over when it installs its handlers, so none falls between the two.
+number). A subcommand that guards its own run (``OWNS_STOP_SIGNALS = True`` in its module, as ``jaxsoft rig``
+has) takes the recorded signals over when it installs its own handlers: the handler it replaces offers them
+through ``recorded_stop_signals()``, so none falls between the two.
 
 The handler is installed when :mod:`jaxsoft.cli` is imported by the ``jaxsoft`` command itself (the console
 script or ``python -m jaxsoft``; :func:`launched_as_command`), which happens at the top of
@@ -50,16 +51,18 @@ _COMMAND_MODULES = ("jaxsoft", "jaxsoft.__main__")
 
 
 class _Recorder:
-    """The signal handler: appends the signal number and the time (``time.time()``); raises nothing."""
+    """The signal handler: records the signal number and the time (``time.time()``); raises nothing."""
 
     def __init__(self) -> None:
-        self.received: list[int] = []
-        self.times_unix_s: list[float] = []
+        self.events: list[tuple[int, float]] = []  # one append per signal: never half-recorded
+
+    def recorded_stop_signals(self) -> list[tuple[int, float]]:
+        """What was recorded, ``[(signal number, time.time()), ...]``: for the handler that takes over."""
+        return list(self.events)
 
     def __call__(self, signum: int, frame) -> None:
-        self.received.append(signum)
-        self.times_unix_s.append(time.time())
-        if len(self.received) > 1:  # os.write: safe whatever the interrupted code is doing
+        self.events.append((signum, time.time()))
+        if len(self.events) > 1:  # os.write: safe whatever the interrupted code is doing
             try:
                 os.write(2, f"{signal.Signals(signum).name} again: stopping as soon as loading ends, "
                             f"please wait\n".encode())
@@ -136,28 +139,28 @@ def ignore_stop_signals() -> None:
 
 def received() -> list[int]:
     """The signal numbers recorded so far, in order (a copy)."""
-    return list(_recorder.received)
+    return [sig for sig, _ in _recorder.recorded_stop_signals()]
 
 
 def received_times_unix_s() -> list[float]:
     """When each recorded signal arrived (``time.time()``), in order (a copy)."""
-    return list(_recorder.times_unix_s)
+    return [t for _, t in _recorder.recorded_stop_signals()]
 
 
 def requested() -> bool:
     """True once a stop signal has been recorded."""
-    return bool(_recorder.received)
+    return bool(_recorder.events)
 
 
 def signal_name() -> str | None:
     """The first recorded signal's name ("SIGINT", ...), or None."""
-    return signal.Signals(_recorder.received[0]).name if _recorder.received else None
+    events = _recorder.recorded_stop_signals()
+    return signal.Signals(events[0][0]).name if events else None
 
 
 def _reset() -> None:
     """Forget the recorded signals (the handlers are left as they are)."""
-    _recorder.received.clear()
-    _recorder.times_unix_s.clear()
+    _recorder.events.clear()
 
 
 _command = False

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import jax.numpy as jnp
 import numpy as np
@@ -206,3 +207,21 @@ def test_real_rig_path_over_pty_pairs(tmp_path):
     assert board.vented and board.set_frames == 8 and polaris.commands[-1] == "TSTOP:"
     _, records = read_log(tmp_path / "pty")
     assert all(r["ack_ok"] and r["position_mm"] is not None for r in records)
+
+
+def test_run_session_refuses_an_unwritable_log_folder_before_anything(fast_plant, tmp_path):
+    """The library call too: a log folder under a file or on /proc is a LogDirectoryError that says what is
+    wrong and what to give, before any controller is built or device opened; nothing is left behind."""
+    from hw_bridge import LogDirectoryError
+    from hw_bridge.session import SessionConfig, run_session
+
+    a_file = tmp_path / "plain"
+    a_file.write_text("x")
+    cases = {str(a_file / "run"): "is a file, not a folder; give a path in a folder"}
+    if os.path.isdir("/proc"):
+        cases["/proc/x"] = "cannot write in /proc"
+    for log_dir, message in cases.items():
+        with pytest.raises(LogDirectoryError, match="give a") as info:
+            run_session(SessionConfig(virtual=True, ticks=3, log_dir=log_dir))
+        assert message in str(info.value) and log_dir in str(info.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]

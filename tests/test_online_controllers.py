@@ -289,8 +289,8 @@ def test_sweep_accepts_the_new_controllers(kind, online):
     built = build_controller(config)[0]
     assert isinstance(built.online if kind.startswith("hybrid") else built, online)
     if not kind.startswith("hybrid"):
-        with pytest.raises(ConfigError, match="weights"):
-            _sweep_config(kind, "--weights", "0.5")
+        with pytest.raises(ConfigError, match="--w applies"):
+            _sweep_config(kind, "--w", "0.5")
 
 
 def test_sweep_params_of_a_hybrid_with_the_jacobian_in_place_of_k():

@@ -31,7 +31,7 @@ def tiny(tmp_path_factory):
     return tiny_sweep_dir(tmp_path_factory)
 
 
-# --- --weights ---------------------------------------------------------------------------------------
+# --- --w (the former spelling --weights) ------------------------------------------------------------
 
 
 def test_parse_weights_forms():
@@ -59,7 +59,7 @@ def test_parse_weights_forms():
     ],
 )
 def test_parse_weights_malformed(text, needle):
-    with pytest.raises(ConfigError, match="--weights") as exc:
+    with pytest.raises(ConfigError, match="--w") as exc:
         parse_weights(text)
     assert needle in str(exc.value)
 
@@ -251,10 +251,10 @@ def test_cli_resumes_a_finished_sweep_without_recomputing(tiny, capsys):
     "extra, needle",
     [
         (["--variants", "0"], "--variants must be an integer >= 1, got 0"),
-        (["--weights", "0:1"], "--weights takes START:STOP:COUNT"),
-        (["--weights", "0:1.5:4"], "--weights values must lie in [0.0, 1.0]"),
+        (["--w", "0:1"], "--w takes START:STOP:COUNT"),
+        (["--w", "0:1.5:4"], "--w values must lie in [0.0, 1.0]"),
         (["--robots", "gamma1", "--variants", "1"], "unknown robots ['gamma1']"),
-        (["--variants", "2", "--controller", "lstm", "--weights", "0.5"], "--weights applies to --controller hybrid"),
+        (["--variants", "2", "--controller", "lstm", "--w", "0.5"], "--w applies to --controller hybrid"),
         (["--plant", "arm", "--E-pa", "5e3:15e3:2"], "needs --E-pa and --nu"),
         (["--plant", "arm", "--E-pa", "-1", "--nu", "0.5"], "--E-pa values must lie in (0.0, inf]"),
         (["--variants", "2", "--checkpoint", "/nonexistent/lstm.msgpack"], "cannot read"),

@@ -73,7 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="variants per compiled call (memory knob; default about 2048 runs per call)")
     parser.add_argument("--max-chunks", type=int, default=None, help="stop after computing this many chunks")
     parser.add_argument("--distributed", action="store_true",
-                        help="initialise jax.distributed (several hosts; see docs/sweeps.md)")
+                        help="initialise jax.distributed (several hosts; see docs/concepts/sweeps.md)")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--no-plot", action="store_true")
     parser.add_argument("--no-combined", action="store_true", help="do not write results.csv")

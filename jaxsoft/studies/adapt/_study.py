@@ -125,7 +125,7 @@ def beyond_markdown(result: dict, figure: str | None = "adapt_w.png") -> list[st
     lines = [
         "## Beyond the paper: an online weight",
         "",
-        f"Adaptive hybrid (Kalman-gain-style `w_t`, docs/adaptive.md; hyper-parameters {result['hyper']} chosen on "
+        f"Adaptive hybrid (Kalman-gain-style `w_t`, docs/concepts/adaptive.md; hyper-parameters {result['hyper']} chosen on "
         f"alpha0 only) on {c['variants']} beta-like variants (seed {c['variant_seed']}), trajectories "
         f"{', '.join(c['trajectories'])}, {c['trials']} trial(s), plant `{result['plant']}`; error in % of the working space.",
         "",

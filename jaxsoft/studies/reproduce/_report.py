@@ -143,7 +143,7 @@ def _report(stages: dict, timing: dict, config: ReproduceConfig, out: Path, *, b
 
 
 _MODEL_TEXT = {
-    "memory": "viscoelastic creep, friction hysteresis and orifice-flow pneumatics; docs/model.md",
+    "memory": "viscoelastic creep, friction hysteresis and orifice-flow pneumatics; docs/concepts/model.md",
     "quasi_static": "the memory-free plant with first-order chamber lags of the first landing",
 }
 

@@ -5,7 +5,7 @@ import nbformat
 import numpy as np
 import pytest
 from nbclient import NotebookClient
-from test_sweep_common import tiny_sweep_dir
+from _sweep_helpers import tiny_sweep_dir
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "analysis.ipynb"
 

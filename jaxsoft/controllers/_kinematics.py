@@ -27,7 +27,7 @@ actuation moves the tip by order one, so the identity start is a sensible prior 
 steps of size 0.02 can
 reach the true map. In raw millimetres (``pos_scale = 1``) the true ``K`` has entries of order 30 and the
 iterative solver, which moves each entry by about 0.02 per step, is still near the identity after many
-ticks (``tests/test_kinematics.py::test_normalised_units_fit_faster_than_mm`` measures this).
+ticks (``tests/controllers/test_kinematics.py::test_normalised_units_fit_faster_than_mm`` measures this).
 ``default_params(units="mm")`` gives this paper-faithful fit (positions in millimetres, identity start).
 
 **Degenerate histories.** Before any pair is stored, or when ``A`` has rank below ``act_dim`` (constant or

@@ -244,7 +244,7 @@ class LSTMNet(nn.Module):
         ``[h_below, h]`` with the stacked ``[w_in; w_h]``. The sigmoid is written as
         ``0.5 tanh(x / 2) + 0.5`` (the same function; one transcendental that XLA vectorises well on a
         CPU). Parameters and their names are those of a layer-by-layer ``lax.scan``, which this equals to
-        float rounding (``tests/test_lstm.py``).
+        float rounding (``tests/controllers/test_lstm.py``).
         """
         H, L, W = self.hidden, self.layers, x.shape[0]
         weights = []

@@ -34,7 +34,7 @@ __all__ = [
 def prb_substeps(n_links: int, period_s: float, joints: str = "midpoint") -> int:
     """Tsit5 steps per ``period_s`` that resolve an ``n_links`` PRB arm. Joints at the segments' bases: a step
     of at most 0.05 s up to 4 links (20 per second), ``0.05 (4 / n)^2`` s beyond (the relative-joint modes
-    stiffen about as ``n^2``; 80 per second for 8 links, as ``tests/test_plants.py``). Joints at the
+    stiffen about as ``n^2``; 80 per second for 8 links, as ``tests/plants/test_plants.py``). Joints at the
     midpoints: the short tip link raises the fastest mode about 1.45x (49 against 34 rad/s at 4 links), and
     a full-range swing of the softest arm needs 60 steps per second: ``(1 / 60) (4 / n)^2`` s."""
     h0 = 0.05 if joints == "base" else 1.0 / 60.0

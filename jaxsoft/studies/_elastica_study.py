@@ -285,7 +285,7 @@ def run_elastica_study(
     from ..loop._metrics import ARM_ERROR_DEFINITION, step_errors_pct
     from ..plants._elastica import import_elastica
     from ..plants._robots import arm_grid
-    from ._sim_study import PAPER_SIM_STUDY, _plot, _summary, test_trajectory, tuning_trajectory
+    from ._sim_study import PAPER_SIM_STUDY, _plot, _summary, evaluation_trajectory, tuning_trajectory
 
     import_elastica()
     cfg = config if config is not None else (ElasticaStudyConfig.quick() if quick else ElasticaStudyConfig())
@@ -343,7 +343,7 @@ def run_elastica_study(
     t0 = time.perf_counter()
     _, e_all, nu_all = arm_grid()
     arm_idx = [int(a) for a in cfg.arms]
-    tg = test_trajectory(cfg.n_steps)
+    tg = evaluation_trajectory(cfg.n_steps)
     test_names = [f"test_a{a}_t{k}" for a in arm_idx for k in range(cfg.n_trials)]
     test_tasks = [dict(e_pa=float(e_all[a]), nu=float(nu_all[a]), seed=seed * 1000 + a * 10 + k, targets=tg,
                        specs=specs(gains[best]), n_elements=cfg.n_elements, safety=cfg.safety)

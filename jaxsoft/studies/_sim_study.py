@@ -50,7 +50,7 @@ from ..plants._robots import ARM_E_PA, ARM_NU, arm_grid
 from ..plants._rollout import random_smooth_actions, rollout
 from ..learn._train import TrainConfig, train_lstm
 
-__all__ = ["SimStudyConfig", "run_sim_study", "nominal_arm_data", "test_trajectory", "tuning_trajectory", "PAPER_SIM_STUDY"]
+__all__ = ["SimStudyConfig", "run_sim_study", "nominal_arm_data", "evaluation_trajectory", "tuning_trajectory", "PAPER_SIM_STUDY"]
 
 #: The paper's figures (mean, std, % of the working space).
 PAPER_SIM_STUDY = {"Hybrid": (2.8, 3.4), "CC": (3.0, 3.9)}
@@ -58,7 +58,7 @@ PAPER_SIM_STUDY = {"Hybrid": (2.8, 3.4), "CC": (3.0, 3.9)}
 CONTROLLERS = ("CC", "Hybrid", "LSTM")
 
 
-def test_trajectory(n_steps: int = 80) -> np.ndarray:
+def evaluation_trajectory(n_steps: int = 80) -> np.ndarray:
     """The desired angle of the test, ``(n_steps, 1)`` rad: ``qbar(s) = 1.1 (1 - cos 2 pi s) + 0.2 sin^2(3 pi s)``,
     ``s = (t + 1) / n_steps``: from rest up to 2.4 rad at mid-run (a shoulder on the way up and down) and
     back to 0. Row ``t`` is the target of tick ``t``."""
@@ -519,7 +519,7 @@ def run_sim_study(
     arms_rows = _index(grid, a_rows)._replace(actuation_noise=jnp.asarray(rows["noise"], jnp.float32))
     cc_test = _stack_cc(cc_params(model, i_gain, max_torque, cfg.period_s), n_rows)._replace(
         integral_gain=jnp.asarray(np.asarray(rows["gain"]) * max_torque, jnp.float32))
-    tg = test_trajectory(cfg.n_steps)
+    tg = evaluation_trajectory(cfg.n_steps)
     res = runner(arms_rows, cc_test, np.asarray(rows["use_cc"]), np.asarray(rows["w"]),
                  np.broadcast_to(tg, (n_rows,) + tg.shape), np.stack(rows["key"]))
     err_all = step_errors_pct(np.asarray(res.true_positions), tg[None])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_sweep_common import TINY_ARGS, tiny_config, tiny_sweep_dir
+from _sweep_helpers import TINY_ARGS, tiny_config, tiny_sweep_dir
 
 from jaxsoft._errors import ConfigError
 from jaxsoft.studies.sweep import (
@@ -405,3 +405,11 @@ def test_cc_sweep_config_errors_name_the_flag():
     cc = SweepConfig(robots=("alpha0",), controller="cc", weights=(1.0,))
     assert "lstm" not in cc.hashed_dict() and cc.hashed_dict()["cc_samples"] == 2000
     assert "cc_samples" not in SweepConfig(robots=("alpha0",)).hashed_dict()
+
+
+def test_tiny_config_is_the_cli_config():
+    cfg = tiny_config()
+    assert cfg.weights == (0.0, 0.5, 1.0) and cfg.robots == ("alpha0", "beta3") and cfg.variants == 3
+    assert cfg.lstm == {"random_init": "1-3-8", "seed": 0} and cfg.trajectories == ("A",)
+    assert json.loads(json.dumps(cfg.to_dict())) == cfg.to_dict()
+    assert np.isclose(cfg.period_s, 0.3)

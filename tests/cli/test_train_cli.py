@@ -17,7 +17,7 @@ def _dataset(tmp_path, robot="alpha0"):
     return path
 
 
-# Same shapes and optimiser settings as tests/test_train.py, so a shared process reuses the compiled epoch.
+# Same shapes and optimiser settings as tests/learn/test_train.py, so a shared process reuses the compiled epoch.
 TINY_ARGS = ["--layers", "1", "--window", "3", "--hidden", "16", "--dropout", "0.1", "--max-epochs", "6",
              "--patience", "2", "--batch-size", "32", "--lr", "3e-3", "--seed", "0", "--no-progress"]
 

@@ -14,7 +14,7 @@ from jaxsoft.learn._dataset import load_dataset
 from jaxsoft.plants._host import load_plant, parse_plant_args, read_plant_config
 from jaxsoft.plants._trajectories import scaled_trajectory, trajectory, trajectory_from_csv
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SPEC = f"{HERE}/_host_plants.py:LagPlant"
 
 

@@ -9,12 +9,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sweep_common import tiny_sweep_dir
+from _sweep_helpers import tiny_sweep_dir
 
 from jaxsoft.loop._sharding import pad_leading, padded_size, shard_variants, to_global, to_host, variant_mesh
 from jaxsoft.studies.sweep import load_errors
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 ROOT = TESTS.parent
 
 
@@ -45,7 +45,7 @@ _SCRIPT = textwrap.dedent(
     import jax, numpy as np
     from jax.sharding import PartitionSpec as P
     sys.path.insert(0, {tests!r})
-    from test_sweep_common import tiny_config
+    from _sweep_helpers import tiny_config
     from jaxsoft.loop._sharding import pad_leading, to_global
     from jaxsoft.studies.sweep import build_population, make_engine, run_sweep
     from jaxsoft.cli import main
@@ -70,7 +70,7 @@ _SCRIPT = textwrap.dedent(
 
 def test_sweep_on_four_host_devices_equals_the_single_device_run(tmp_path_factory, tmp_path):
     single = tiny_sweep_dir(tmp_path_factory)
-    from test_sweep_common import TINY_ARGS
+    from _sweep_helpers import TINY_ARGS
 
     out = tmp_path / "four"
     env = dict(os.environ)

@@ -1,4 +1,4 @@
-"""Shared tiny sweep for the sweep, sharding and notebook tests (and the checks of the helper itself).
+"""Shared tiny sweep for the sweep, sharding, distributed and notebook tests (a helper module: not collected).
 
 Every module that needs the tiny sweep calls :func:`tiny_sweep_dir`, which runs it into one folder of the
 pytest session; a second caller finds every chunk finished and only resumes (no recompilation).
@@ -33,11 +33,3 @@ def tiny_sweep_dir(tmp_path_factory):
     out = tmp_path_factory.getbasetemp() / "tiny_sweep"
     assert main(["sweep", "--out", str(out), *TINY_ARGS]) == 0
     return out
-
-
-def test_tiny_config_is_the_cli_config():
-    cfg = tiny_config()
-    assert cfg.weights == (0.0, 0.5, 1.0) and cfg.robots == ("alpha0", "beta3") and cfg.variants == 3
-    assert cfg.lstm == {"random_init": "1-3-8", "seed": 0} and cfg.trajectories == ("A",)
-    assert json.loads(json.dumps(cfg.to_dict())) == cfg.to_dict()
-    assert np.isclose(cfg.period_s, 0.3)

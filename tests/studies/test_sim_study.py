@@ -1,6 +1,6 @@
 """The simulation study (hybrid vs CC on the 1-DOF arms): its trajectories and the study controller that
 lets every closed loop share one compiled function. The quick study end to end is checked on the quick
-reproduce run, which computes the same call (``tests/test_reproduce.py``)."""
+reproduce run, which computes the same call (``tests/studies/test_reproduce.py``)."""
 
 import functools
 
@@ -16,7 +16,7 @@ from jaxsoft.controllers._lstm import LSTMConfig, LSTMController, init_lstm_para
 from jaxsoft.studies._sim_study import (
     StudyController,
     StudyParams,
-    test_trajectory as sim_test_trajectory,
+    evaluation_trajectory as sim_test_trajectory,
     tuning_trajectory,
 )
 

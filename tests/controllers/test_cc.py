@@ -20,7 +20,7 @@ from jaxsoft.controllers._cc import (
 from jaxsoft.loop._closed_loop import closed_loop
 from jaxsoft.controllers._interface import Controller, HostController
 from jaxsoft._errors import DatasetError, ParameterError
-from jaxsoft.studies._sim_study import test_trajectory as sim_test_trajectory
+from jaxsoft.studies._sim_study import evaluation_trajectory as sim_test_trajectory
 
 N_DATA = 1000  # as the study, so the identification compiled here is the study's too
 

@@ -164,7 +164,7 @@ def test_beyond_section_and_json_from_recorded_study_outputs():
 
     from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
 
-    results = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+    results = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
     ad = json.loads((results / "adaptive" / "mid64_frozen_eval.json").read_text())
     ct = json.loads((results / "controllers" / "controllers_study.json").read_text())
     stages = {"controllers": {"available": True, **ct}, "adapt": {"available": True, **ad}}
@@ -188,7 +188,7 @@ def test_beyond_controllers_joins_every_plant_models_stage():
 
     from jaxsoft.studies.reproduce._report import _beyond_json, _section_beyond
 
-    ct = json.loads((Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "controllers"
+    ct = json.loads((Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "controllers"
                      / "controllers_study.json").read_text())
     models = ct["plant_models"]
     assert len(models) == 2

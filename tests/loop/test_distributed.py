@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from test_sweep_common import TINY_ARGS, tiny_sweep_dir
+from _sweep_helpers import TINY_ARGS, tiny_sweep_dir
 
 from jaxsoft.studies.sweep import load_errors
 

@@ -18,7 +18,7 @@ from ...controllers._adaptive import (
 )
 from ...controllers._factory import make_hybrid
 from ...controllers._hybrid import NEVER, HybridController, HybridParams
-from ...loop._closed_loop import closed_loop_batch
+from ...loop._engine import run_grid
 from ...loop._metrics import tracking_errors_pct
 from ...plants._registry import PopulationSpec, plant_entry
 from ...plants._robots import ROBOT_NAMES
@@ -140,8 +140,8 @@ def _run_grid(s: _Setup, controller, ctrl_params, ctrl_axes, robot_idx, n_ctrl: 
     from ...loop._closed_loop import _map_axes
 
     params = _map_axes(take, ctrl_axes, ctrl_params)
-    res = closed_loop_batch(s.plant, controller, robots, params, s.targets[j], keys[r, j, k],
-                            robot_axes=0, ctrl_axes=ctrl_axes, chunk=chunk, pad=pad, progress=progress)
+    res = run_grid(s.plant, controller, robots, params, s.targets[j], keys[r, j, k],
+                   robot_axes=0, ctrl_axes=ctrl_axes, chunk=chunk, pad=pad, progress=progress)
     err = tracking_errors_pct(res.positions, s.targets[j], s.entry.workspace, xp=np).astype(np.float64)
     out = np.stack([err.mean(-1), (err**2).mean(-1)], -1)
     return out.reshape(n_ctrl, R, NT, NR, 2)

@@ -10,7 +10,7 @@ Modules:
     virtual   simulated Polaris and valve board behind virtual serial ports or ptys (a subpackage)
     firmware/ the Arduino sketch and its safety logic in plain C (host-tested)
 
-See ``docs/hw_bridge.md``.
+See ``docs/how-to/rig.md``.
 """
 
 from ._calibration import PlaneCalibration as PlaneCalibration

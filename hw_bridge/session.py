@@ -31,6 +31,7 @@ __all__ = [
     "timeouts_for",
 ]
 
+#: The controllers the rig runs (names of jaxsoft's controller registry).
 CONTROLLERS = ("kinematics", "lstm", "hybrid")
 DEFAULT_FAULT_KINDS = tuple(sorted(set(TRACKER_FAULTS) | set(VALVE_FAULTS)))
 
@@ -114,29 +115,24 @@ def build_controller(kind: str, *, checkpoint: str | None = None, w: float = 0.1
     Raises:
         ValueError: unknown kind, or a checkpoint missing for "lstm" / "hybrid".
     """
-    from jaxsoft import WORKSPACE_MM, HostController, KinematicsController
+    from jaxsoft import WORKSPACE_MM, BuildSpec, HostController
+    from jaxsoft import build_controller as build
 
     if kind not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
-    kin = KinematicsController()
-    kin_params = kin.default_params(WORKSPACE_MM / 2)  # the rig's robot is the paper's (60.94 mm square)
+    spec = BuildSpec(pos_scale=WORKSPACE_MM / 2, w=w)  # the rig's robot is the paper's (60.94 mm square)
     if kind == "kinematics":
-        return HostController(kin, kin_params), {"controller": "kinematics"}, None
+        return HostController(*build(kind, spec)), {"controller": "kinematics"}, None
     if checkpoint is None:
         raise ValueError(f"controller {kind!r} needs --checkpoint (a trained LSTM)")
-    from jaxsoft import LSTMController
-
     config, lstm_params, extra = _load_checkpoint(checkpoint)
-    lstm = LSTMController(config)
     desc = {"controller": kind, "checkpoint": os.fspath(checkpoint), "lstm_config": dataclasses.asdict(config),
             "checkpoint_extra": extra}
+    ctrl, params = build(kind, dataclasses.replace(spec, network=(config, lstm_params)))
     if kind == "lstm":
-        return HostController(lstm, lstm_params), desc, None
-    from jaxsoft import make_hybrid
-
-    hybrid, params = make_hybrid(config, lstm_params, kinematics=kin, kinematics_params=kin_params, w=w)
+        return HostController(ctrl, params), desc, None
     desc["w"] = w
-    return HostController(hybrid, params), desc, hybrid_probe(hybrid, params)
+    return HostController(ctrl, params), desc, hybrid_probe(ctrl, params)
 
 
 def hybrid_probe(hybrid, params):

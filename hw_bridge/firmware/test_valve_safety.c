@@ -1,5 +1,5 @@
 /*
- * Host-side unit test of valve_safety.c. Built and run by tests/test_hw_firmware.py:
+ * Host-side unit test of valve_safety.c. Built and run by tests/hw_bridge/test_hw_firmware.py:
  *   cc -std=c99 -Wall -Wextra -Werror valve_safety.c test_valve_safety.c -o test_valve_safety
  * Exits 0 when every check passes; prints the failing check and exits 1 otherwise.
  *

@@ -1,6 +1,6 @@
 /*
  * Valve-board safety logic, in plain C so that it runs on the Arduino MEGA and is unit-tested
- * on the host with the system C compiler (tests/test_hw_firmware.py).
+ * on the host with the system C compiler (tests/hw_bridge/test_hw_firmware.py).
  *
  * Protocol (see hw_bridge/valve.py for the host side):
  *   host -> board, 14 bytes: A5 5A | type | seq | 4 x u16 LE | CRC-16/ARC(bytes 2..11) u16 LE

@@ -61,7 +61,7 @@ def check_output(path, flag: str = "--out", *, folder: bool = False) -> None:
 def _available(module_name: str) -> bool:
     try:
         return importlib.util.find_spec(module_name) is not None
-    except ModuleNotFoundError:
+    except ImportError:  # the module's package is missing, or fails to import: only that subcommand is lost
         return False
 
 

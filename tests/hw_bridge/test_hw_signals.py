@@ -19,7 +19,7 @@ import pytest
 
 from hw_bridge.rig import read_log
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # The child: ``jaxsoft rig`` through the dispatcher, on the quasi-static stand-in plant (compiles in well
 # under a second). With SIGNAL_IN_TRACE set, the plant step sends SIGINT to its own process while JAX

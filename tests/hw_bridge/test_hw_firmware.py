@@ -20,7 +20,7 @@ from hw_bridge import VirtualClock
 from hw_bridge.valve import CMD_CONFIG, CMD_SET, CMD_VENT, encode_command
 from hw_bridge.virtual import SimulatedValveBoard
 
-FIRMWARE = Path(__file__).resolve().parents[1] / "hw_bridge" / "firmware"
+FIRMWARE = Path(__file__).resolve().parents[2] / "hw_bridge" / "firmware"
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
 # CI sets HW_BRIDGE_REQUIRE_CC=1 so that a missing compiler fails instead of skipping.

@@ -18,7 +18,7 @@ import pytest
 from jaxsoft import _early_signals
 from jaxsoft.cli import SUBCOMMANDS, main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 

@@ -25,6 +25,7 @@ def _execute(results: Path, figures: Path, monkeypatch, n_images: int = 3) -> di
     return json.loads((figures / "analysis_summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_factory, tmp_path, monkeypatch):
     sweep = tiny_sweep_dir(tmp_path_factory)
     got = _execute(sweep, tmp_path, monkeypatch)
@@ -67,6 +68,7 @@ def _fake_reproduce(out: Path) -> None:
     (out / "streaming.json").write_text(json.dumps({"benchmark": "window_vs_streaming_lstm", "models": models}))
 
 
+@pytest.mark.slow
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
     got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=5)

@@ -9,6 +9,7 @@ def _divide(a, b):
     return a / b
 
 
+@pytest.mark.slow
 def test_results_in_task_order_in_process_and_over_spawned_workers():
     tasks = [dict(a=float(i), b=2.0) for i in range(5)]
     seen = []
@@ -19,6 +20,7 @@ def test_results_in_task_order_in_process_and_over_spawned_workers():
     assert sorted(seen) == [(i, i / 2.0) for i in range(5)]  # every result reported once, as it finished
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_failing_task_is_named(workers):
     tasks = [dict(a=1.0, b=1.0), dict(a=1.0, b=0.0)]

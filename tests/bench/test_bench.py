@@ -80,6 +80,7 @@ def test_peak_rss_is_at_least_the_current_resident_set():
 requires_torch = pytest.mark.skipif(not torch_available()[0], reason="the torch baseline needs the bench extra")
 
 
+@pytest.mark.slow
 @requires_torch
 def test_torch_eager_hybrid_computes_what_the_jax_hybrid_does():
     """The baseline is only fair if it does the same work: same LSTM output and the same K / action by
@@ -109,6 +110,7 @@ def test_torch_eager_hybrid_computes_what_the_jax_hybrid_does():
     np.testing.assert_allclose(ctrl.K.numpy(), np.asarray(host.state.online.K), rtol=1e-4, atol=2e-5)
 
 
+@pytest.mark.slow
 def test_bench_cli_prints_one_json_object_with_the_contract_keys(capsys, tmp_path):
     """One bench run (a whole bench compiles a dozen closed loops: one run serves every check): the JSON
     contract, its figures' consistency, and ``--cpu-devices 2``: the closed loop also timed with its robots

@@ -131,6 +131,7 @@ def _sweep_args(out, *extra):
     ["--checkpoint", "{empty}"],
     ["--checkpoint", "{garbage}"],
 ])
+@pytest.mark.slow
 def test_a_refused_sweep_writes_nothing_and_the_corrected_one_runs(tmp_path, capsys, bad):
     empty = tmp_path / "empty.msgpack"
     empty.write_bytes(b"")

@@ -222,6 +222,7 @@ def _console_script() -> list[str]:
     ("-m", "jax", "SIGINT", "1"),  # python -m jaxsoft; Ctrl-C inside a gc callback while JAX imports
     ("script", "jaxsoft.controllers", "SIGTERM", "0"),  # the console script; a stop during import jaxsoft
 ])
+@pytest.mark.slow
 def test_a_signal_during_the_imports_stops_the_command_before_it_starts(tmp_path, launch, trigger, sig, in_gc):
     hook = tmp_path / "hook"
     hook.mkdir()

@@ -77,6 +77,7 @@ def test_interface_conformance_jit_once_and_state_shapes():
     np.testing.assert_allclose(np.asarray(state2.hybrid.online.prev_action), [0.3, -0.2], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_vmap_over_robots_and_hyper_parameters():
     ctrl, params = _adaptive()
     targets = circle_targets(T_SHORT)
@@ -113,6 +114,7 @@ def test_adaptation_off_equals_fixed_hybrid_exactly():
     np.testing.assert_allclose(np.asarray(aa), np.asarray(ha), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_weight_moves_to_the_better_controller():
     """An untrained LSTM misses by far more than the kinematics controller on the synthetic plant: ``w_t``
     must rise from ``w0`` toward 1, and the adaptive hybrid must track better than the fixed ``w = 0.1``
@@ -167,6 +169,7 @@ def test_validating_constructor_names_the_field():
             adaptive_params(lp, kp, **{field: bad})
 
 
+@pytest.mark.slow
 def test_grad_through_the_adaptive_closed_loop_matches_finite_differences():
     lc, lp, kc, kp = _parts()
     ctrl = AdaptiveHybridController(lc, kc)
@@ -221,6 +224,7 @@ def test_grad_of_the_plant_rollout_wrt_w_matches_finite_differences():
         assert float(g @ u) == pytest.approx(float(fd), rel=0.03, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_cli_quick_prints_one_json_object(capsys, tmp_path):
     from jaxsoft.cli import main
 

@@ -36,6 +36,7 @@ def _one_link_data():
     return params, positions, np.asarray(acts)
 
 
+@pytest.mark.slow
 def test_simulate_cc_equals_one_link_arm():
     params, positions, acts = _one_link_data()
     model = cc_model_from_arm(params)
@@ -43,6 +44,7 @@ def test_simulate_cc_equals_one_link_arm():
     np.testing.assert_allclose(np.asarray(q), positions[1:, 0], atol=1e-4)
 
 
+@pytest.mark.slow
 def test_identification_recovers_one_link_arm():
     """From a guess off by x2, x0.5, x1.5 the fit recovers B, C, K of the 1-link arm (noise-free data)
     within 2 % (B, the least observable at 1 Hz) and 0.5 % (C, K)."""
@@ -78,6 +80,7 @@ def _cc(params, model=None, gain_per_torque=0.2):
     return CCController(), cc_params(model, gain_per_torque * mt, mt, 1.0)
 
 
+@pytest.mark.slow
 def test_cc_tracks_on_its_own_model():
     """On the 1-link arm it models exactly (no noise), Eq. 7 follows the study's test trajectory within
     2 % of the working space on average; without the dynamic terms (B = C = 0: statics plus integral)

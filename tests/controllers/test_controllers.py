@@ -59,6 +59,7 @@ def test_interface_conformance_jit_and_shapes(name):
     assert jax.tree_util.tree_structure(state3) == jax.tree_util.tree_structure(state)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_vmap_over_state_matches_single(name):
     ctrl, params = CONTROLLERS[name]()

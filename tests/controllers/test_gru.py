@@ -78,6 +78,7 @@ def test_labels_and_config_dicts():
         LSTMConfig(cell="rnn")
 
 
+@pytest.mark.slow
 def test_gru_controller_jits_once_and_vmaps():
     ctrl = LSTMController(GRU)
     params = init_lstm_params(GRU, jax.random.PRNGKey(0))
@@ -92,6 +93,7 @@ def test_gru_controller_jits_once_and_vmaps():
         np.testing.assert_allclose(a_b[i], a, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_gru_trains_and_round_trips_through_a_checkpoint_with_its_cell(tmp_path):
     actions, positions = synthetic_run(300, seed=1)
     res = train_lstm(GRU, positions, actions, TrainConfig(max_epochs=3, patience=3, seed=0), progress=False)

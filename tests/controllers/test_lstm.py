@@ -84,6 +84,7 @@ def test_dropout_masks_rate_and_scale():
     assert bool(jnp.all(masks(jax.random.PRNGKey(1), 0.0, 64, cfg) == 1.0))  # traced rate: no recompile
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences_and_is_finite():
     cfg = LSTMConfig(layers=2, window=2, hidden=4)
     net = _net(cfg)
@@ -128,6 +129,7 @@ def _reference_lstm(cfg, variables, x, mask=None):
     return h_seq[-1] @ p["head"]["kernel"] + p["head"]["bias"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layers, window", [(4, 10), (3, 2), (1, 5)])
 def test_wavefront_lstm_equals_layer_by_layer_scan(layers, window):
     """The unrolled wavefront (every anti-diagonal of the layer x step grid at once) computes Eq. 1 as the
@@ -149,6 +151,7 @@ def test_wavefront_lstm_equals_layer_by_layer_scan(layers, window):
         np.testing.assert_array_equal(np.asarray(got_m), np.asarray(got))
 
 
+@pytest.mark.slow
 def test_default_lstm_forward_within_1e_5_of_the_scan_form():
     """Issue 15's numerics bound on the paper's 4-10-128 network at a trained-network scale of inputs."""
     cfg = LSTMConfig()

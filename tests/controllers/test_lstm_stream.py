@@ -79,6 +79,7 @@ def test_controller_replays_the_training_stream(run):
     np.testing.assert_allclose(np.stack(got), want, atol=2e-5, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_training_learns_and_stops_early(trained, run):
     actions, _ = run
     vals = [h["val_loss"] for h in trained.history]
@@ -100,6 +101,7 @@ def test_same_seed_same_weights(trained, run):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow
 def test_checkpoint_and_hybrid_closed_loop(trained, tmp_path):
     """A streaming checkpoint loads as one, and the hybrid built from it closes the loop (jit, vmap)."""
     path = save_checkpoint(tmp_path / "s.msgpack", trained.config, trained.params)

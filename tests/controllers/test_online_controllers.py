@@ -153,6 +153,7 @@ def test_arx_tracks_the_lag_plant_better_than_k():
     assert errs["arx"] < 0.1 < errs["K"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["jacobian", "arx"])
 def test_usable_in_place_of_k_in_the_hybrid(name):
     ctrl, params = CONTROLLERS[name]()
@@ -218,6 +219,7 @@ def _simulate_cc(model, actions, period_s=0.3):
     return np.asarray(out)
 
 
+@pytest.mark.slow
 def test_pneumatic_cc_identification_recovers_the_model_it_was_simulated_from():
     from jaxsoft.plants._rollout import random_smooth_actions
 
@@ -367,6 +369,7 @@ def tiny_study():
     return run_controllers_study(_tiny_study())
 
 
+@pytest.mark.slow
 def test_quick_study_runs_every_plant_model_with_its_own_data(tiny_study):
     """Both plant models by default, each with its own alpha0 data, networks, CC and table; the cost (no
     plant) once, beside them."""

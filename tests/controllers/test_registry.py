@@ -104,6 +104,7 @@ TOY = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_a_toy_controller_is_one_file_and_one_registry_line(tmp_path, monkeypatch):
     monkeypatch.setattr(_registry, "_REGISTRY", dict(_registry._REGISTRY))  # leave the real registry as it was
     (tmp_path / "toy_controller.py").write_text(TOY)

@@ -35,6 +35,7 @@ def test_the_page_marks_its_examples():
     assert all(expected is not None for _, expected in found), "every exec block states what it prints"
 
 
+@pytest.mark.slow
 def test_getting_started_examples_print_what_the_page_says():
     namespace: dict = {"__name__": "__doc_examples__"}
     for i, (code, expected) in enumerate(examples(PAGE.read_text()), 1):

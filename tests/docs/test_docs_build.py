@@ -81,6 +81,7 @@ def test_hook_stops_on_a_missing_key(tmp_path):
         hook.expand('{{ value("r.json", "{root[a][c]}") }}', tmp_path, where="page.md")
 
 
+@pytest.mark.slow
 def test_mkdocs_build_strict(tmp_path):
     for module in ("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python"):
         if importlib.util.find_spec(module.split(".")[0]) is None:

@@ -46,6 +46,7 @@ def make_plant(**kwargs) -> RigPlant:
     return RigPlant(virtual=True, **kwargs)
 
 
+@pytest.mark.slow
 def test_it_is_a_host_plant_with_the_protocol_attributes():
     plant = make_plant()
     assert isinstance(plant, HostPlant)

@@ -100,6 +100,7 @@ def _assert_clean_stop(log: Path, summary: dict, err: str, first: signal.Signals
     ("SIGINT", "SIGINT"),  # Ctrl-C twice, a few ms apart
     ("SIGINT", "SIGTERM", "SIGINT", "SIGHUP", "SIGINT"),  # a burst while the shutdown path runs
 ])
+@pytest.mark.slow
 def test_signals_vent_log_every_tick_and_complete_the_metadata(tmp_path, signals):
     proc, log = _start(tmp_path, "--fault-rate", "0.05")
     _wait_for_ticks(proc, log, 30)
@@ -113,6 +114,7 @@ def test_signals_vent_log_every_tick_and_complete_the_metadata(tmp_path, signals
     _assert_clean_stop(log, summary, err, first)
 
 
+@pytest.mark.slow
 def test_signal_during_the_start_up_compile_is_clean(tmp_path):
     """The signal lands while JAX traces and compiles the virtual rig's plant step: the compile finishes,
     the run stops before its first tick with a complete log (no exception inside the compile), and the

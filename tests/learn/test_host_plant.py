@@ -18,6 +18,7 @@ HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SPEC = f"{HERE}/_host_plants.py:LagPlant"
 
 
+@pytest.mark.slow
 def test_collect_train_evaluate_end_to_end(tmp_path, capsys):
     data, run, ev = tmp_path / "lag.npz", tmp_path / "run", tmp_path / "eval"
     assert main(["collect", "--plant", SPEC, "--plant-arg", "lag=0.7", "--samples", "400", "--out", str(data),

@@ -26,6 +26,7 @@ def trained(run):
     return train_lstm(TINY, positions, actions, TC, progress=False)
 
 
+@pytest.mark.slow
 def test_training_lowers_the_loss_and_beats_a_mean_predictor(trained, run):
     actions, positions = run
     vals = [h["val_loss"] for h in trained.history]
@@ -55,6 +56,7 @@ def test_same_seed_same_weights_and_no_recompile(trained, run):
     assert again.compile_time_s < max(1.0, 0.5 * trained.compile_time_s)
 
 
+@pytest.mark.slow
 def test_vmapped_group_matches_separate_training(trained, run):
     actions, positions = run
     other = dataclasses.replace(TINY, dropout=0.3)

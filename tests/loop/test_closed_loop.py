@@ -83,6 +83,7 @@ def test_oracle_tracks_known_linear_plant_exactly():
     assert np.abs(np.asarray(res_bad.positions) - np.asarray(targets)).max() > 0.1
 
 
+@pytest.mark.slow
 def test_scan_equals_python_loop_over_same_compiled_steps():
     plant = jaxsoft.FourChamberRobot(period_s=0.3)
     robot = jaxsoft.named_robot("beta2")
@@ -132,6 +133,7 @@ def test_batch_shared_and_per_run_params_chunks_equal_single_runs():
     assert err[0] < 1e-3 and np.all(np.diff(err) > 0)  # lower gain, larger error
 
 
+@pytest.mark.slow
 def test_batch_over_robots_and_keys_no_recompilation():
     traces = []
 

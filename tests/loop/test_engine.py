@@ -41,6 +41,7 @@ def test_pad_targets_pads_with_the_last_target():
         pad_targets([])
 
 
+@pytest.mark.slow
 def test_grid_of_runs_of_different_lengths_equals_each_run_alone():
     plant = FourChamberRobot(period_s=0.3, model="quasi_static")
     ctrl, params = build_controller("kinematics", BuildSpec(pos_scale=WORKSPACE_HALF_SIDE_MM))

@@ -68,6 +68,7 @@ _SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sweep_on_four_host_devices_equals_the_single_device_run(tmp_path_factory, tmp_path):
     single = tiny_sweep_dir(tmp_path_factory)
     from _sweep_helpers import TINY_ARGS

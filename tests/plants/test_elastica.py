@@ -28,6 +28,7 @@ def _quiet(params):
     return params._replace(actuation_noise=jnp.asarray(0.0), sensor_noise_rad=jnp.asarray(0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("youngs_modulus", [10e3, 15e3])
 def test_static_bend_matches_tau_over_k(youngs_modulus):
     p = jaxsoft.arm_params(youngs_modulus, 0.5)
@@ -58,6 +59,7 @@ def rod_step_response():
     return p, rod.advance(ACTION * rod.max_torque, 4.0, sample_every_s=0.1)
 
 
+@pytest.mark.slow
 def test_prb_step_response_within_its_discretisation_error_of_elastica(rod_step_response):
     """The tolerance is derived, not measured: the N-link chain with joints at its segments' midpoints
     converges at second order in 1/N (test_plants' convergence test), so Richardson's estimate of its error

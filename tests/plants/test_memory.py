@@ -63,6 +63,7 @@ def loops():
     return {"gap": gap, "moment": moment, "q": q, "x": x}
 
 
+@pytest.mark.slow
 def test_friction_loop_persists_as_the_input_slows(loops):
     fast, slow = loops["gap"]["friction"]
     assert fast > 3.0  # a loop of several percent of the excursion
@@ -93,6 +94,7 @@ def test_hysteresis_figure_lies_in_its_band(loops):
     assert low <= loops["gap"]["both"][0] <= high
 
 
+@pytest.mark.slow
 def test_step_creep_and_rise_time_lie_in_their_bands():
     params = jaxsoft.named_robot("alpha0")
     t, x = step_response(FourChamberRobot(), params)
@@ -102,6 +104,7 @@ def test_step_creep_and_rise_time_lie_in_their_bands():
     assert x[-1] > x[round(1.0 / 0.05)]  # the tip still creeps between 1 s and 10 s
 
 
+@pytest.mark.slow
 def test_filling_and_venting_differ_and_depend_on_the_operating_point():
     plant = FourChamberRobot(period_s=0.05, n_substeps=2)
     p = quiet(jaxsoft.named_robot("alpha0"))
@@ -119,6 +122,7 @@ def test_filling_and_venting_differ_and_depend_on_the_operating_point():
     assert abs(fill_small - fill) > 0.02  # a small step does not simply scale the large one
 
 
+@pytest.mark.slow
 def test_gradients_wrt_memory_parameters_match_finite_differences():
     plant = FourChamberRobot()
     params = quiet(jaxsoft.named_robot("alpha0"))
@@ -144,6 +148,7 @@ def test_gradients_wrt_memory_parameters_match_finite_differences():
     assert float(grads[2]) > 0  # a larger valve fills faster, the tip gets further in the period
 
 
+@pytest.mark.slow
 def test_linear_steady_state_without_memory_equals_gain_pressure_over_k():
     plant = FourChamberRobot()
     p = quiet(jaxsoft.named_robot("alpha0"))._replace(stiffening=jnp.asarray(0.0), asymmetry=jnp.zeros(2))
@@ -166,6 +171,7 @@ def test_scale_memory_scales_creep_and_friction():
         np.testing.assert_array_equal(np.asarray(getattr(twice, field)), np.asarray(getattr(p, field)))
 
 
+@pytest.mark.slow
 def test_memory_sweep_population_compiles_once():
     plant = FourChamberRobot()
     traces = []
@@ -186,6 +192,7 @@ def test_memory_sweep_population_compiles_once():
     assert not np.allclose(a, b)
 
 
+@pytest.mark.slow
 def test_quasi_static_plant_ignores_the_memory_parameters():
     plant = FourChamberRobot(model="quasi_static")
     p = jaxsoft.named_robot("alpha1")

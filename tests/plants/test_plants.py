@@ -18,6 +18,7 @@ def _quiet(params):
     return params._replace(**fields)
 
 
+@pytest.mark.slow
 def test_step_shapes_under_vmap():
     plant = FourChamberRobot()
     pop = jaxsoft.named_robots(jaxsoft.ROBOT_NAMES)
@@ -33,6 +34,7 @@ def test_step_shapes_under_vmap():
     assert np.ptp(np.asarray(obs)[:, 0]) > 0.1
 
 
+@pytest.mark.slow
 def test_population_compiles_once():
     plant = FourChamberRobot()
     traces = []
@@ -51,6 +53,7 @@ def test_population_compiles_once():
     assert not np.allclose(a, b)
 
 
+@pytest.mark.slow
 def test_gradients_match_finite_differences():
     plant = FourChamberRobot()
     params = _quiet(jaxsoft.named_robot("alpha0"))
@@ -75,6 +78,7 @@ def test_gradients_match_finite_differences():
     assert float(g_a[-1, 0]) > 0  # more +x actuation in the last period moves the tip toward +x
 
 
+@pytest.mark.slow
 def test_arm_gradient_wrt_material_is_finite_and_signed():
     arm = SoftArm(n_links=1)
 
@@ -90,6 +94,7 @@ def test_arm_gradient_wrt_material_is_finite_and_signed():
     np.testing.assert_allclose(float(g), float(fd), rtol=3e-2)
 
 
+@pytest.mark.slow
 def test_chain_converges_as_links_grow():
     params = _quiet(jaxsoft.arm_params(10e3, 0.5))
     actions = jnp.full((2, 1), 0.5)
@@ -104,6 +109,7 @@ def test_chain_converges_as_links_grow():
     assert d3 < 0.3 * d1, tips
 
 
+@pytest.mark.slow
 def test_linear_steady_state_matches_k_q_equals_tau():
     # arm: uniform moment tau, stiffness k -> tip angle tau / k for any number of links
     for n in (1, 3):
@@ -128,6 +134,7 @@ def test_linear_steady_state_matches_k_q_equals_tau():
     assert abs(float(state.q[1])) < 1e-6
 
 
+@pytest.mark.slow
 def test_integrator_order_by_refinement():
     p = _quiet(jaxsoft.arm_params(10e3, 0.5))
     actions = jnp.full((1, 1), 0.7)
@@ -141,6 +148,7 @@ def test_integrator_order_by_refinement():
     assert e2 < e1 / 8  # Tsit5 is 5th order; at these steps at least 3rd order is observed
 
 
+@pytest.mark.slow
 def test_robot_is_deterministic():
     a = jaxsoft.sample_variants(jax.random.PRNGKey(7), 5)
     b = jaxsoft.sample_variants(jax.random.PRNGKey(7), 5)
@@ -209,6 +217,7 @@ def test_poisson_ratio_above_half_is_accepted():
     assert np.isfinite(float(p.bend_stiffness))
 
 
+@pytest.mark.slow
 def test_softest_arm_survives_full_actuation_reversal():
     arm = SoftArm()
     p = jaxsoft.arm_params(5e3, 0.75)
@@ -224,6 +233,7 @@ def _first_mode(n_links, joints):
     return prb_first_mode(jaxsoft.arm_params(10e3, 0.5), n_links, joints=joints)
 
 
+@pytest.mark.slow
 def test_midpoint_joints_converge_at_second_order_base_joints_at_first():
     """The first bending mode of the N-link chain against its continuum limit, the Euler-Bernoulli cantilever
     with the chain's stiffness ``k = E I / L / (1 + phi)`` (``omega_EB / sqrt(1 + phi)``): joints at the
@@ -240,6 +250,7 @@ def test_midpoint_joints_converge_at_second_order_base_joints_at_first():
     assert err["midpoint", 4] < 0.2 * err["base", 4], err  # 0.018 against 0.277 rad/s
 
 
+@pytest.mark.slow
 def test_midpoint_links_keep_the_static_bend_and_the_moving_mass():
     from jaxsoft.plants._chain import midpoint_links
 

@@ -16,6 +16,7 @@ from jaxsoft.studies._calibrate import CalibrationSpec, calibration_figures
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.slow
 def test_alpha0_fingerprint_memory_and_quasi_static():
     fps = {}
     for model in ("memory", "quasi_static"):
@@ -32,6 +33,7 @@ def test_alpha0_fingerprint_memory_and_quasi_static():
     assert fps["quasi_static"]["cubic"]["residual_pct"] < 1.5
 
 
+@pytest.mark.slow
 def test_calibration_carries_the_fingerprint():
     figures = calibration_figures(CalibrationSpec(workspace_samples=1000, compare_steps=400))
     fp = figures["fingerprint"]

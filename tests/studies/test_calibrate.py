@@ -43,6 +43,7 @@ def test_calibration_passes_every_band(figures):
     assert figures["ok"], {k: b for k, b in figures["bands"].items() if not b["ok"]}
 
 
+@pytest.mark.slow
 def test_cli_exit_code_follows_the_bands(capsys):
     """A short protocol (150 samples) cannot span the whole working space: the CLI says so by exit 1."""
     rc = main(["calibrate", "--json", "--samples", "150"])

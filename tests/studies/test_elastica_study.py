@@ -25,6 +25,7 @@ def _tiny(**kw):
     return ElasticaStudyConfig.quick(**base)
 
 
+@pytest.mark.slow
 def test_study_runs_resumes_and_refuses_other_settings(tmp_path):
     res = run_elastica_study(config=_tiny(), out_dir=tmp_path)
     for c in ("Hybrid", "CC", "Adaptive"):
@@ -44,6 +45,7 @@ def test_study_runs_resumes_and_refuses_other_settings(tmp_path):
         run_elastica_study(config=_tiny(n_steps=9), out_dir=tmp_path)
 
 
+@pytest.mark.slow
 def test_fidelity_fit_recovers_the_rods_known_static_stiffness():
     """The rod of n elements bends ``tau (L - L / n) / (E I)`` (its clamped element is rigid), the PRB arm
     ``tau / k`` with ``k = E I / L / (1 + phi)``; the fitted stiffness scale must be their ratio."""
@@ -58,6 +60,7 @@ def test_fidelity_fit_recovers_the_rods_known_static_stiffness():
     assert row["fitted"] < row["analytic_midpoint"]  # the fit carries over to the held-out sequence
 
 
+@pytest.mark.slow
 def test_cli_writes_json_and_report(tmp_path, capsys, monkeypatch):
     from jaxsoft.studies import _elastica_study
 

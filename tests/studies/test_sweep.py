@@ -101,6 +101,7 @@ def test_config_hash_tracks_every_field_and_checkpoint_content():
 # --- the tidy table ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_table_has_one_row_per_variant_w_trajectory_trial(tiny):
     cfg = tiny_config()
     table = load_table(tiny / "results.csv")
@@ -123,6 +124,7 @@ def test_table_has_one_row_per_variant_w_trajectory_trial(tiny):
     assert np.allclose(errors[..., 0].ravel(), mean, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_errors_match_a_direct_closed_loop_run(tiny):
     """Row (variant 3, w 0.5, trajectory A, trial 1) against closed_loop + the metrics module."""
     from jaxsoft.loop._closed_loop import closed_loop
@@ -330,6 +332,7 @@ def test_one_compilation_for_every_batch_of_a_sweep(tiny):
     np.testing.assert_array_equal(np.concatenate([first, second, third]), ref)
 
 
+@pytest.mark.slow
 def test_memory_strength_sweep_is_one_population_per_level(tmp_path):
     base = SweepConfig(robots=("alpha0", "beta3"), weights=(0.0, 1.0), trajectories=("A",), n_targets=6,
                        trials=1, lstm={"random_init": "1-3-8", "seed": 0}, chunk_variants=8)
@@ -363,6 +366,7 @@ _CC_ARGS = ["--plant", "four_chamber_quasi_static", "--robots", "alpha0,beta3", 
             "--no-plot"]
 
 
+@pytest.mark.slow
 def test_cc_sweep_runs_and_alpha0_matches_the_controllers_study_path(tmp_path, monkeypatch):
     """A tiny ``--controller cc`` sweep gives finite errors, and alpha0's figure equals the controllers
     study's closed loop of the CC it identifies on the same alpha0 data, with the sweep's noise key."""

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "check_writable"]
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "check_writable", "read_npz"]
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None], *, fsync: bool = True) -> Path:
@@ -84,3 +84,23 @@ def check_writable(path: str | os.PathLike, what: str = "--out", *, folder: bool
     os.close(fd)
     os.unlink(tmp)
     return path
+
+
+def read_npz(path: str | os.PathLike, what: str = ".npz file") -> dict:
+    """Every array of the ``.npz`` file ``path`` (no pickles), read at once. Raises
+    :class:`jaxsoft.DatasetError` naming the file for a missing or unreadable one (``what`` names its kind
+    in the message, e.g. ``"dataset"``)."""
+    import zipfile
+
+    import numpy as np
+
+    from ._errors import DatasetError
+
+    where = str(path)
+    if not Path(path).is_file():
+        raise DatasetError(f"{where}: no such {what} file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {name: npz[name] for name in npz.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise DatasetError(f"{where}: not a readable .npz {what} ({exc})") from exc

@@ -28,14 +28,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import DatasetError
-from .._io import atomic_write
+from .._io import atomic_write, read_npz
 
 __all__ = ["Dataset", "DatasetWriter", "save_dataset", "load_dataset", "package_version", "workspace_of", "FORMAT"]
 
@@ -229,13 +228,7 @@ def load_dataset(
         ('alpha0', 0.3)
     """
     where = str(path)
-    if not Path(path).is_file():
-        raise DatasetError(f"{where}: no such dataset file")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            contents = {name: npz[name] for name in npz.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise DatasetError(f"{where}: not a readable .npz dataset ({exc})") from exc
+    contents = read_npz(path, "dataset")
     missing = [name for name in ("actions", "positions", "metadata") if name not in contents]
     if missing:
         raise DatasetError(f"{where}: missing arrays {missing}; a dataset has 'actions', 'positions', 'metadata'")

@@ -12,12 +12,12 @@ from __future__ import annotations
 import csv
 import dataclasses
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import DatasetError
+from .._io import read_npz as _npz_arrays
 
 __all__ = ["RawRecording", "parse_number", "read_csv", "read_npz"]
 
@@ -215,13 +215,7 @@ def read_npz(
     action (naming its index); NaN positions are kept (dropouts).
     """
     where = str(path)
-    if not Path(path).is_file():
-        raise DatasetError(f"{where}: no such recording file")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            contents = {name: npz[name] for name in npz.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise DatasetError(f"{where}: not a readable .npz file ({exc})") from exc
+    contents = _npz_arrays(path, "recording")
     wanted = ([time] if time else []) + list(positions) + list(actions)
     missing = [n for n in wanted if n not in contents]
     if missing:

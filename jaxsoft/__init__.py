@@ -87,6 +87,9 @@ from .plants import population_size as population_size
 from .plants import random_smooth_actions as random_smooth_actions
 from .plants import register_plant as register_plant
 from .plants import rollout as rollout
+from .plants import RobotFile as RobotFile
+from .plants import load_robot as load_robot
+from .plants import save_robot as save_robot
 from .plants import rotate_on_base as rotate_on_base
 from .plants import scale_memory as scale_memory
 from .plants import sample_variants as sample_variants

@@ -22,6 +22,7 @@ LAYERS = [
     {"controllers"},
     {"loop"},
     {"learn", "recordings"},
+    {"identify"},
     {"studies", "bench"},
     {"cli", "__init__", "__main__"},
 ]

@@ -36,7 +36,8 @@ def load_plant_from_args(args):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--robot", help="named simulated robot (alpha0..alpha3, beta1..beta3)")
+    source.add_argument("--robot", help="named simulated robot (alpha0..alpha3, beta1..beta3) or a robot file "
+                        "(a path ending in .json, e.g. the twin.json of jaxsoft identify)")
     add_plant_arguments(parser, plant_group=source)
     parser.add_argument("--samples", type=int, default=20000, help="number of actions T (default 20000)")
     parser.add_argument("--out", required=True, help="output .npz file")
@@ -51,11 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _plant_and_params(robot: str, period_s: float):
-    """The simulated robot ``robot`` at control period ``period_s`` (a seam for tests)."""
+    """The simulated robot ``robot`` (a name or a robot file, whose plant model it takes) at control period
+    ``period_s`` (a seam for tests)."""
     from ..plants._pneumatic import FourChamberRobot
-    from ..plants._robots import named_robot
+    from ..plants._robot_file import resolve_robot
 
-    return FourChamberRobot(period_s=period_s), named_robot(robot)
+    _, params, model = resolve_robot(robot)
+    return FourChamberRobot(period_s=period_s, model=model or "memory"), params
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,8 +82,14 @@ def run(args: argparse.Namespace) -> int:
                                           max_delta=args.max_delta, robot=args.name, period_s=args.period,
                                           progress=not args.no_progress)
         else:
-            plant, params = _plant_and_params(args.robot, 0.3 if args.period is None else args.period)
-            meta = collect_to_file(args.out, plant, params, robot=args.robot, seed=args.seed,
+            from ..plants._robot_file import is_robot_file, load_robot
+
+            name, period = args.robot, 0.3
+            if is_robot_file(args.robot):  # a twin collects at its own period and in its plant's frame
+                rf = load_robot(args.robot)
+                name, period = rf.name, rf.period_s
+            plant, params = _plant_and_params(args.robot, period if args.period is None else args.period)
+            meta = collect_to_file(args.out, plant, params, robot=name, seed=args.seed,
                                    n_samples=args.samples, max_delta=args.max_delta)
     except JaxsoftError as exc:
         raise CLIError(str(exc)) from None

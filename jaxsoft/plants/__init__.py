@@ -28,6 +28,10 @@ from ._registry import PopulationSpec as PopulationSpec
 from ._registry import plant_entry as plant_entry
 from ._registry import plant_names as plant_names
 from ._registry import register_plant as register_plant
+from ._robot_file import RobotFile as RobotFile
+from ._robot_file import load_robot as load_robot
+from ._robot_file import resolve_robot as resolve_robot
+from ._robot_file import save_robot as save_robot
 from ._robots import ROBOT_NAMES as ROBOT_NAMES
 from ._robots import WORKSPACE_HALF_SIDE_MM as WORKSPACE_HALF_SIDE_MM
 from ._robots import WORKSPACE_MM as WORKSPACE_MM

@@ -221,6 +221,9 @@ class FourChamberRobot:
         model: ``"memory"`` (default: creep, friction hysteresis, orifice-flow pneumatics) or
             ``"quasi_static"`` (today's memory-free plant with the closed-form pressure lag). The memory
             model takes one extra fixed step over the transport delay, then ``n_substeps``.
+        forward_mode: differentiate the ODE solves in forward mode (``diffrax.ForwardMode``): ``jax.jvp`` /
+            ``jax.jacfwd`` through :meth:`step` then work and reverse mode does not (``jaxsoft.identify`` uses
+            it for the Jacobian of its residuals; a few parameters, many residuals). Values are unchanged.
 
     Examples:
         >>> import jax, jax.numpy as jnp, jaxsoft
@@ -237,6 +240,7 @@ class FourChamberRobot:
     n_substeps: int = 6
     adaptive: bool = False
     model: str = "memory"
+    forward_mode: bool = False
 
     obs_dim = 2
     act_dim = 2
@@ -336,7 +340,7 @@ class FourChamberRobot:
         for setpoint, duration, steps in ((state.command, delay, _DELAY_SUBSTEPS),
                                           (command, self.period_s - delay, self.n_substeps)):
             y = hold_solve(self._memory_vector_field, y, (params, setpoint, duration), 1.0,
-                           n_steps=steps, adaptive=self.adaptive)
+                           n_steps=steps, adaptive=self.adaptive, forward_mode=self.forward_mode)
         q, qd, branch, slip, pressure = y
         return PlantState(q=q, qd=qd, pressure=pressure, command=command, branch=branch, slip=slip)
 
@@ -356,7 +360,7 @@ class FourChamberRobot:
             pressure_at = lambda t: self._pressure(params, state.pressure, state.command, command, delay, t)
             q, qd = hold_solve(
                 self._vector_field, (state.q, state.qd), (params, pressure_at), self.period_s,
-                n_steps=self.n_substeps, adaptive=self.adaptive,
+                n_steps=self.n_substeps, adaptive=self.adaptive, forward_mode=self.forward_mode,
             )
             new_state = state._replace(q=q, qd=qd, pressure=pressure_at(self.period_s), command=command)
         obs = self.position(params, new_state)

@@ -26,7 +26,7 @@ import numpy as np
 
 from ._arm import ArmParams, arm_params
 from .._errors import ParameterError, UnknownRobotError
-from ._pneumatic import FourChamberParams
+from ._pneumatic import FourChamberParams, validate_params
 from .._types import PRNGKeyArray
 
 WORKSPACE_MM = 60.94
@@ -144,7 +144,8 @@ def _alpha0() -> FourChamberParams:
     )
 
 
-def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> FourChamberParams:
+def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None,
+                    around: FourChamberParams | None = None) -> FourChamberParams:
     """``n`` beta-like robots from the same mold: the nominal robot with independent log-normal
     variation (relative std ``spread``, default ``MOLD_SPREAD``) of stiffness, stiffening, damping, mass,
     each chamber's gain and time constant, and the delay, plus a random stiffness asymmetry vector (std
@@ -161,6 +162,9 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> F
         key: PRNG key of the draw; the same key gives the same robots.
         n: number of robots (a positive int).
         spread: relative std of the log-normal variation, in [0, 1]; ``None`` is ``MOLD_SPREAD`` (0.35).
+        around: one robot's ``FourChamberParams`` to vary instead of the mold's nominal robot (e.g. a twin
+            from ``jaxsoft identify``: ``around=jaxsoft.load_robot("twin/twin.json").params``); its stiffness
+            asymmetry is the centre of the random one. ``None`` (default): the mold, as before.
 
     Returns:
         ``FourChamberParams`` with a leading axis ``n`` (e.g. ``chamber_gain`` of shape ``(n, 4)``).
@@ -175,6 +179,9 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> F
         (256, 4)
         >>> jaxsoft.population_size(population)
         256
+        >>> around = jaxsoft.named_robot("alpha0")                 # robots of alpha0's (or a twin's) mold
+        >>> jaxsoft.sample_variants(jax.random.PRNGKey(1), 8, around=around).chamber_gain.shape
+        (8, 4)
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"number of variants must be a positive integer, got {n!r}")
@@ -182,7 +189,12 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> F
     if not (0.0 <= spread <= 1.0):
         raise ParameterError(f"spread must lie in [0, 1], got {spread!r}")
     n = int(n)
-    base = _params()
+    if around is not None:
+        validate_params(around)
+        if np.shape(around.chamber_gain) != (4,):
+            raise ParameterError(f"around must be one robot's parameters (chamber_gain of shape (4,)), "
+                                 f"got chamber_gain of shape {np.shape(around.chamber_gain)}")
+    base = _params() if around is None else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), around)
     keys = jax.random.split(key, 8)
     mem_keys = jax.random.split(jax.random.fold_in(key, 1), 6)  # [3] unused: the slip angle is the mold's
     lognormal = lambda k, shape: jnp.exp(spread * jax.random.normal(k, (n,) + shape))
@@ -196,7 +208,8 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None) -> F
         chamber_gain=base.chamber_gain * lognormal(keys[4], (4,)),
         chamber_tau_s=base.chamber_tau_s * lognormal(keys[5], (4,)),
         delay_s=base.delay_s * lognormal(keys[6], ()),
-        asymmetry=spread * jax.random.normal(keys[7], (n, 2)),
+        asymmetry=(spread * jax.random.normal(keys[7], (n, 2)) if around is None
+                   else base.asymmetry + spread * jax.random.normal(keys[7], (n, 2))),
         length_m=jnp.broadcast_to(base.length_m, (n,)),
         radius_m=jnp.broadcast_to(base.radius_m, (n,)),
         actuation_noise_bar=jnp.broadcast_to(base.actuation_noise_bar, (n,)),

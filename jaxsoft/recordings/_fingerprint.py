@@ -231,10 +231,11 @@ def _arx_design(a, p, t, na, nb):
 
 
 def arx_errors_pct(segments: Segments, orders: tuple[int, int] = DEFAULT_ARX,
-                   holdout: float = DEFAULT_HOLDOUT) -> dict:
+                   holdout: float = DEFAULT_HOLDOUT, k_step: int | None = None) -> dict:
     """The linear ARX model's held-out errors (module docstring): ``one_step_pct``, ``free_run_pct``,
     ``orders`` ``[na, nb]``, ``spectral_radius`` of its autoregressive part and ``stable`` (< 1),
-    ``train_rows``, ``test_rows``."""
+    ``train_rows``, ``test_rows``; with ``k_step`` also ``k_step_pct``: the error of ``p[t + k]`` predicted
+    from the measured positions up to ``t`` and the model's own after, for every held-out ``t``."""
     na, nb = (int(v) for v in orders)
     if na < 1 or nb < 1:
         raise DatasetError(f"ARX orders must be >= 1, got {orders}")
@@ -263,7 +264,7 @@ def arx_errors_pct(segments: Segments, orders: tuple[int, int] = DEFAULT_ARX,
     companion[:d] = np.concatenate(A_blocks, axis=1)
     companion[d:, :-d] = np.eye((na - 1) * d)
     radius = float(np.max(np.abs(np.linalg.eigvals(companion))))
-    one, free = [], []
+    one, free, ahead = [], [], []
     with np.errstate(over="ignore", invalid="ignore"):
         for a, p, s in tests:
             T = a.shape[0]
@@ -273,8 +274,17 @@ def arx_errors_pct(segments: Segments, orders: tuple[int, int] = DEFAULT_ARX,
             for tt in range(s, T):  # free run: the model's own positions after s
                 sim[tt + 1] = _arx_row(sim[tt - np.arange(na)], a[tt - np.arange(nb)]) @ coef
             free.append(p[s + 1:] - sim[s + 1:])
+            for t0 in range(s, T - int(k_step or 0) + 1) if k_step else ():
+                run = p.copy()  # measured up to t0, the model's own positions after
+                for tt in range(t0, t0 + int(k_step)):
+                    run[tt + 1] = _arx_row(run[tt - np.arange(na)], a[tt - np.arange(nb)]) @ coef
+                ahead.append(p[t0 + int(k_step)] - run[t0 + int(k_step)])
     free_pct = _error_pct(np.concatenate(free), side)
-    return {
+    extra = {}
+    if k_step:
+        k_pct = _error_pct(np.stack(ahead), side) if ahead else float("nan")
+        extra = {"k_step": int(k_step), "k_step_pct": k_pct if np.isfinite(k_pct) else float("inf")}
+    return {**extra,
         "one_step_pct": _error_pct(np.concatenate(one), side),
         "free_run_pct": free_pct if np.isfinite(free_pct) else float("inf"),
         "orders": [na, nb], "spectral_radius": radius, "stable": bool(radius < 1.0),

@@ -64,6 +64,7 @@ OUTPUT_FLAGS = {
     ("import", "--out"): ["import", "{data}", "--out", "{}", "--positions", "x,y", "--actions", "a,b",
                           "--position-unit", "mm", "--positions-after-actions"],
     ("fingerprint", "--out"): ["fingerprint", "{data}", "--out", "{}"],
+    ("identify", "--out"): ["identify", "--data", "{data}", "--out", "{}"],
 }
 _NPZ_ONLY = {"collect", "import"}  # their --out must name a .npz file (another name: its own one-line refusal)
 # Commands whose message does not yet say what to give instead (their own OSError text, still one line).

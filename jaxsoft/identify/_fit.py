@@ -1,0 +1,312 @@
+"""Least squares of the four-chamber plant's physical parameters to a dataset, through the diffrax plant.
+
+The dataset (``actions (T, 2)``, ``positions (T + 1, 2)``, ``positions[t + 1]`` at the end of period ``t``) is
+split in time: the first ``1 - holdout`` (80 %) is fitted, the rest is held out. **Multiple shooting**: the
+fitted part is cut into ``windows`` windows of ``window`` periods, evenly spaced; each window's state is warmed
+up by running the plant from rest on the ``warmup`` actions before it (zeros before the data's start, where
+the robot rests), then the plant's positions over the window, through the observation map, are compared with
+the measured ones. Every window runs in one ``vmap`` inside one compiled program, and the solver is
+optimistix's Levenberg-Marquardt on the residuals (mm) in the natural coordinates of ``_coords`` (log-scales
+for positive parameters), its Jacobian by forward-mode autodiff through the ODE solves
+(``FourChamberRobot(forward_mode=True)``).
+
+At the optimum, the residual Jacobian ``J`` (residuals x fit coordinates) gives
+
+* the **flat directions**: right singular vectors whose singular value is below ``flat_rtol`` times the
+  largest; a coordinate whose squared loading on the flat directions exceeds ``flat_loading`` (0.1) is **not identifiable**
+  from these data and is reported as such, not as a result;
+* the **uncertainty** of the others: the Gauss-Newton covariance ``sigma^2 (J^T J)^+`` restricted to the
+  non-flat directions (through the SVD, no inverse), ``sigma^2`` the residuals' variance per degree of freedom.
+  A log-coordinate whose standard deviation exceeds 1 (a factor e) is reported as poorly determined.
+
+The noise-free plant is fitted (actuation and tracker noise set to zero); the noise is what remains.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax.flatten_util import ravel_pytree
+
+from .._errors import ConfigError, DatasetError
+from ..plants._pneumatic import MODELS, FourChamberParams, FourChamberRobot
+from ..plants._robots import _params
+from ._coords import FIT_COORDS, MEMORY_NAMES, ObservationMap, flat_names, from_fit, reported_value, to_fit
+
+ACT_DIM = 2
+"""Actions the four-chamber plant takes (one per opposite pair of chambers)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FitConfig:
+    """Sizes of the fit.
+
+    Attributes:
+        windows: number of shooting windows in the fitted part.
+        window: periods per window whose positions are compared.
+        warmup: periods of actions before each window run from rest to warm its state up.
+        max_steps: Levenberg-Marquardt iterations at most.
+        holdout: held-out fraction at the end of the data.
+        rtol: relative tolerance of the solver (on the parameters and the loss).
+        flat_rtol: a singular value of the Jacobian below ``flat_rtol`` times the largest is a flat direction.
+        flat_loading: a coordinate whose squared loading on the flat directions exceeds this is not identifiable.
+        k_step: horizon of the k-step prediction error (periods).
+    """
+
+    windows: int = 40
+    window: int = 25
+    warmup: int = 40
+    max_steps: int = 30
+    holdout: float = 0.2
+    rtol: float = 1e-4
+    flat_rtol: float = 1e-3
+    flat_loading: float = 0.1
+    k_step: int = 5
+
+
+#: The full fit (``jaxsoft identify``) and the quick one (``--quick``, tests).
+FULL = FitConfig()
+QUICK = FitConfig(windows=16, window=15, warmup=20, max_steps=15)
+
+
+def fit_names(model: str) -> tuple[str, ...]:
+    """The fit coordinates of a plant model: the memory model fits everything in ``FIT_COORDS``; the
+    quasi-static one has no memory, valves or volumes, and fits the chambers' time constants instead."""
+    if model == "memory":
+        return tuple(n for n in FIT_COORDS if n != "chamber_tau_s")
+    return tuple(n for n in FIT_COORDS
+                 if n not in MEMORY_NAMES and n not in ("chamber_volume_ml", "valve_conductance"))
+
+
+def check_data(positions, actions, period_s: float, model: str, config: FitConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Checked float64 copies of the data; raise a specific error for what the fit cannot take.
+
+    Raises:
+        DatasetError: shapes, non-finite values, actions outside [-1, 1], too few samples, or a number of
+            actuators the four-chamber plant cannot take.
+        ConfigError: a bad period, model or configuration.
+    """
+    if model not in MODELS:
+        raise ConfigError(f"model must be one of {', '.join(repr(m) for m in MODELS)}, got {model!r}")
+    if not (isinstance(period_s, (int, float, np.floating)) and np.isfinite(period_s) and period_s > 0):
+        raise ConfigError(f"period_s must be a positive number of seconds, got {period_s!r}")
+    if not 0.0 < config.holdout < 1.0:
+        raise ConfigError(f"holdout must lie in (0, 1), got {config.holdout}")
+    a = np.asarray(actions, np.float64)
+    p = np.asarray(positions, np.float64)
+    if a.ndim != 2 or p.ndim != 2 or p.shape[0] != a.shape[0] + 1:
+        raise DatasetError(f"need actions (T, m) and positions (T + 1, d), got {a.shape} and {p.shape}")
+    if a.shape[1] != ACT_DIM:
+        raise DatasetError(
+            f"the data has {a.shape[1]} actuators, but identify fits the four-chamber pneumatic plant, which takes "
+            f"{ACT_DIM} actions (one per opposite pair of chambers); plants with another number of chambers are "
+            "not built yet (issue 21, item 4)")
+    if p.shape[1] != 2:
+        raise DatasetError(f"the plant observes 2D tip positions; the data has {p.shape[1]} position coordinates")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(p))):
+        bad = "actions" if not np.all(np.isfinite(a)) else "positions"
+        row = int(np.argwhere(~np.isfinite(a if bad == "actions" else p))[0, 0])
+        raise DatasetError(f"{bad} hold a non-finite value at row {row}; cut the recording into valid segments")
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        raise DatasetError(f"actions must lie in [-1, 1] (jaxsoft's dataset convention), got a range "
+                           f"[{a.min():.3g}, {a.max():.3g}]")
+    n_train = round(a.shape[0] * (1.0 - config.holdout))
+    need = config.window + 1
+    if n_train < 2 * config.window or a.shape[0] - n_train < config.k_step + 1:
+        raise DatasetError(f"too few samples to identify: {a.shape[0]} ({n_train} fitted, "
+                           f"{a.shape[0] - n_train} held out); need at least {2 * config.window} fitted and "
+                           f"{config.k_step + 1} held out (windows of {need - 1} periods)")
+    return a, p
+
+
+def window_starts(n_train: int, config: FitConfig) -> np.ndarray:
+    """Start periods of the shooting windows: ``config.windows`` evenly spaced starts (fewer when the fitted
+    part is short), each window inside the first ``n_train`` periods."""
+    last = n_train - config.window
+    count = min(config.windows, last + 1)
+    return np.unique(np.linspace(0, last, count).round().astype(int))
+
+
+def shooting_windows(actions: np.ndarray, positions: np.ndarray, starts: np.ndarray, warmup: int, window: int):
+    """``(acts (n, warmup + window, 2), targets (n, window, 2))``: each window's warm-up and window actions
+    (zeros before the data's start) and its measured positions."""
+    padded = np.concatenate([np.zeros((warmup, actions.shape[1])), actions])
+    acts = np.stack([padded[s:s + warmup + window] for s in starts])
+    targets = np.stack([positions[s + 1:s + window + 1] for s in starts])
+    return acts, targets
+
+
+def simulate(plant: FourChamberRobot, params: FourChamberParams, actions: jax.Array) -> jax.Array:
+    """Noise-free tip positions ``(T, 2)`` (mm, plant frame) at the end of each period, from rest."""
+    quiet = params._replace(actuation_noise_bar=jnp.zeros_like(params.actuation_noise_bar))
+    key = jax.random.PRNGKey(0)  # unused by the noise-free plant's draws (zero noise)
+
+    def body(state, action):
+        state, _ = plant.step(quiet, state, action, key)
+        return state, plant.position(quiet, state)
+
+    return jax.lax.scan(body, plant.init(quiet), actions)[1]
+
+
+def _residuals(z, args, *, plant, warmup):
+    base, acts, targets = args
+    params, obs = from_fit(z, base)
+    pos = jax.vmap(simulate, in_axes=(None, None, 0))(plant, params, acts)[:, warmup:]
+    r = (obs.apply(pos) - targets).reshape(-1)
+    return jnp.where(jnp.isfinite(r), r, 1e3)  # a diverged trial step is a large residual, rejected by LM
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """The raw result of :func:`fit_plant` (``identify`` builds its report from it).
+
+    Attributes:
+        params: the fitted robot (``FourChamberParams``).
+        observation_map: the fitted :class:`ObservationMap`.
+        z: the fit coordinates at the optimum ``{name: array}``.
+        labels: one label per scalar fit coordinate (ravel order).
+        jacobian: ``(residuals, coordinates)`` at the optimum.
+        residuals: ``(residuals,)`` at the optimum (mm).
+        steps: solver iterations; ``converged``: whether it met its tolerance.
+    """
+
+    params: FourChamberParams
+    observation_map: ObservationMap
+    z: dict
+    labels: list
+    jacobian: np.ndarray
+    residuals: np.ndarray
+    steps: int
+    converged: bool
+
+
+def initial_guess(plant, base, actions, positions, n_train, simulate_fn) -> ObservationMap:
+    """The observation map that best maps the base robot's free run onto the fitted part of the data (a
+    least-squares similarity transform, Umeyama's; reflections are not allowed)."""
+    x = np.asarray(simulate_fn(base, jnp.asarray(actions[:n_train], jnp.float32)), np.float64)
+    y = positions[1:n_train + 1]
+    mx, my = x.mean(0), y.mean(0)
+    xc, yc = x - mx, y - my
+    u, s, vt = np.linalg.svd(yc.T @ xc / len(x))
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    rot = u @ np.diag([1.0, d]) @ vt
+    var = float(np.mean(np.sum(xc ** 2, axis=1)))
+    scale = float((s[0] + d * s[1]) / var) if var > 1e-12 else 1.0
+    scale = scale if scale > 0 else 1.0
+    angle = float(np.arctan2(rot[1, 0], rot[0, 0]))
+    offset = my - scale * mx @ rot.T
+    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    return ObservationMap(offset_mm=f32(offset), rotation_rad=f32(angle), scale=f32(scale))
+
+
+def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, model: str = "memory",
+              config: FitConfig = FULL, base: FourChamberParams | None = None,
+              log: Callable[[str], None] = lambda s: None) -> tuple[FitResult, Callable]:
+    """Fit the plant to checked data (:func:`check_data`); return the :class:`FitResult` and the compiled
+    free-run simulator ``(params, actions) -> positions`` (plant frame), reused for the evaluation."""
+    base = _params() if base is None else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), base)
+    plant = FourChamberRobot(period_s=float(period_s), model=model, forward_mode=True)
+    n_train = round(actions.shape[0] * (1.0 - config.holdout))
+    sim = jax.jit(lambda p, a: simulate(plant, p, a))
+    log(f"initial observation map from the base robot's free run on {n_train} fitted periods")
+    obs0 = initial_guess(plant, base, actions, positions, n_train, sim)
+    names = fit_names(model)
+    z0 = {n: v for n, v in to_fit(base, obs0).items() if n in names}
+    starts = window_starts(n_train, config)
+    acts, targets = shooting_windows(actions, positions, starts, config.warmup, config.window)
+    args = (base, jnp.asarray(acts, jnp.float32), jnp.asarray(targets, jnp.float32))
+    resid = lambda z, a: _residuals(z, a, plant=plant, warmup=config.warmup)  # noqa: E731
+
+    @jax.jit
+    def solve(z0, args):
+        solver = optx.LevenbergMarquardt(rtol=config.rtol, atol=1e-6)
+        sol = optx.least_squares(resid, solver, z0, args, max_steps=config.max_steps, throw=False,
+                                 options={"jac": "fwd"})
+        return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
+
+    log(f"Levenberg-Marquardt on {len(starts)} windows of {config.window} periods (warm-up {config.warmup}), "
+        f"{sum(int(np.prod(np.shape(v))) for v in z0.values())} coordinates, at most {config.max_steps} steps "
+        "(compiling, then solving)")
+    z, steps, ok = solve(z0, args)
+    log(f"solver: {int(steps)} steps, {'converged' if bool(ok) else 'stopped at the step limit'}; "
+        "Jacobian at the optimum")
+    flat0, unravel = ravel_pytree(z)
+    jac = jax.jit(jax.jacfwd(lambda v: resid(unravel(v), args)))(flat0)
+    r = resid(z, args)
+    params, obs = from_fit(z, base)
+    return FitResult(params=params, observation_map=obs, z=jax.tree_util.tree_map(np.asarray, z),
+                     labels=flat_names(z), jacobian=np.asarray(jac, np.float64), residuals=np.asarray(r, np.float64),
+                     steps=int(steps), converged=bool(ok)), sim
+
+
+def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> dict:
+    """Flat directions and per-coordinate uncertainty at the optimum (module docstring).
+
+    Returns:
+        ``sigma_mm`` (residual std per coordinate of a position), ``singular_values`` (relative to the
+        largest), ``flat_directions`` (each: relative singular value and the coordinates loading on it), and
+        ``coordinates``: per label the fit coordinate ``z``, its std ``sd_z`` (null where not identifiable),
+        the flat loading, and ``identifiable``.
+    """
+    J, r = fit.jacobian, fit.residuals
+    n, m = J.shape
+    dof = max(n - m, 1)
+    sigma2 = float(r @ r) / dof
+    if not np.all(np.isfinite(J)):
+        raise DatasetError("the residual Jacobian at the optimum is not finite; the fit diverged")
+    _, s, vt = np.linalg.svd(J, full_matrices=False)
+    smax = float(s[0]) if s.size and s[0] > 0 else 1.0
+    rel = s / smax
+    flat = rel < flat_rtol
+    loading = np.sum(vt[flat] ** 2, axis=0)
+    keep = ~flat
+    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep] * sigma2 if keep.any() else np.zeros((m, m))
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    zflat = np.concatenate([np.ravel(fit.z[k]) for k in sorted(fit.z)])
+    coords = {}
+    for j, label in enumerate(fit.labels):
+        name = label.split("[")[0]
+        log_like = FIT_COORDS[name][1] != "raw"
+        on_flat = loading[j] > flat_loading
+        ident = bool(not on_flat and (not log_like or sd[j] <= 1.0))
+        reason = None if ident else ("flat direction of the loss" if on_flat else "std of its log above 1")
+        coords[label] = {"z": float(zflat[j]), "sd_z": None if on_flat else float(sd[j]),
+                         "flat_loading": float(loading[j]), "identifiable": ident, "reason": reason}
+    directions = []
+    for i in np.flatnonzero(flat):
+        top = np.argsort(-np.abs(vt[i]))[:4]
+        directions.append({"relative_singular_value": float(rel[i]),
+                           "loadings": {fit.labels[j]: float(vt[i, j]) for j in top if abs(vt[i, j]) > 0.1}})
+    return {"sigma_mm": float(np.sqrt(sigma2)), "n_residuals": int(n), "n_coordinates": int(m),
+            "singular_values": rel.tolist(), "flat_rtol": float(flat_rtol), "flat_directions": directions,
+            "coordinates": coords}
+
+
+def parameter_table(fit: FitResult, unc: dict) -> dict:
+    """Per fitted scalar: ``value`` (natural units; ``relaxing`` as ``1 / relaxed_ratio - 1``), ``sd`` (same
+    units, delta method; null where not identifiable), ``relative_sd``, ``unit``-free ``coordinate`` kind,
+    ``identifiable`` and ``reason``."""
+    table = {}
+    for label, c in unc["coordinates"].items():
+        name = label.split("[")[0]
+        coord = FIT_COORDS[name][1]
+        value = float(reported_value(name, np.float64(c["z"])))
+        sd = c["sd_z"]
+        if sd is not None:
+            if coord in ("log", "log_relaxing"):
+                sd_nat = value * sd
+            elif coord == "logit":
+                sd_nat = value * (1 - value) * sd
+            else:
+                sd_nat = sd
+        else:
+            sd_nat = None
+        table[label] = {"value": value, "sd": sd_nat,
+                        "relative_sd": sd if coord in ("log", "log_relaxing") else None, "coordinate": coord,
+                        "identifiable": c["identifiable"], "reason": c["reason"]}
+    return table

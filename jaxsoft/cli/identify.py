@@ -33,10 +33,12 @@ def run(args: argparse.Namespace) -> int:
     data = Path(args.data)
     if not data.is_file():
         raise CLIError(f"--data {data}: no such file; give a dataset written by jaxsoft collect or jaxsoft import")
-    from ..identify import identify, write_outputs
+    from ..identify import FULL, QUICK, identify, write_outputs
+    from ..identify._fit import check_data
     from ..learn._dataset import load_dataset
 
     ds = load_dataset(data)
+    check_data(ds.positions, ds.actions, ds.period_s, args.model, QUICK if args.quick else FULL)  # before any work
     t0 = time.perf_counter()
     say = (lambda s: None) if args.json else (
         lambda s: print(f"[{time.perf_counter() - t0:7.1f} s] {s}", file=sys.stderr, flush=True))

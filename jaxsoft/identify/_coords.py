@@ -36,6 +36,7 @@ FIT_COORDS: dict[str, tuple[str, str, tuple[int, ...]]] = {
     "chamber_volume_ml": ("chamber_volume_ml", "log", (4,)),
     "valve_conductance": ("valve_conductance", "log", ()),
     "delay_s": ("delay_s", "log", ()),
+    "chamber_tau_s": ("chamber_tau_s", "log", (4,)),  # quasi-static model only
     "offset_mm": ("offset_mm", "raw", (2,)),
     "rotation_rad": ("rotation_rad", "raw", ()),
     "scale": ("scale", "log", ()),

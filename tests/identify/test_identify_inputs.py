@@ -1,0 +1,161 @@
+"""identify's fast checks: bad inputs raise specific errors before any compilation, the fit's coordinates
+round-trip, the uncertainty on a known Jacobian, robot files, and sample_variants(around=)."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsoft
+from jaxsoft import ConfigError, DatasetError, ParameterError, UnknownRobotError
+from jaxsoft.cli import main
+from jaxsoft.identify import QUICK, identify
+from jaxsoft.identify._coords import ObservationMap, flat_names, from_fit, to_fit
+from jaxsoft.identify._fit import FitResult, check_data, uncertainty, window_starts
+from jaxsoft.plants._robot_file import load_robot, resolve_robot, save_robot
+from jaxsoft.plants._robots import _params
+
+
+def _walk(T, m=2, seed=0):
+    rng = np.random.default_rng(seed)
+    a = np.clip(np.cumsum(rng.uniform(-0.1, 0.1, (T, m)), axis=0), -1, 1)
+    p = np.cumsum(rng.normal(size=(T + 1, 2)), axis=0)
+    return a, p
+
+
+def test_three_actuators_are_refused_with_the_reason():
+    a, p = _walk(400, m=3)
+    with pytest.raises(DatasetError, match=r"the data has 3 actuators, but identify fits the four-chamber .* takes 2 "
+                                           r"actions .* not built yet"):
+        identify(p, a, period_s=0.3, quick=True)
+
+
+@pytest.mark.parametrize("case, error, match", [
+    ("nan", DatasetError, r"positions hold a non-finite value at row 7"),
+    ("short", DatasetError, r"too few samples to identify: 20"),
+    ("range", DatasetError, r"actions must lie in \[-1, 1\]"),
+    ("shape", DatasetError, r"need actions \(T, m\) and positions \(T \+ 1, d\)"),
+    ("period", ConfigError, r"period_s must be a positive number"),
+    ("model", ConfigError, r"model must be one of 'memory', 'quasi_static'"),
+    ("dims", DatasetError, r"2D tip positions; the data has 3"),
+])
+def test_bad_inputs_raise_specific_errors(case, error, match):
+    a, p = _walk(400)
+    kw = {"period_s": 0.3, "model": "memory"}
+    if case == "nan":
+        p[7, 1] = np.nan
+    elif case == "short":
+        a, p = a[:20], p[:21]
+    elif case == "range":
+        a = 3.0 * a
+    elif case == "shape":
+        p = p[:-1]
+    elif case == "period":
+        kw["period_s"] = -0.3
+    elif case == "model":
+        kw["model"] = "neural"
+    elif case == "dims":
+        p = np.concatenate([p, p[:, :1]], axis=1)
+    with pytest.raises(error, match=match):
+        check_data(p, a, kw["period_s"], kw["model"], QUICK)
+
+
+def test_windows_lie_in_the_fitted_part_and_spread_over_it():
+    starts = window_starts(800, QUICK)
+    assert len(starts) == QUICK.windows and starts[0] == 0 and starts[-1] == 800 - QUICK.window
+    assert np.all(np.diff(starts) > 0)
+    assert len(window_starts(QUICK.window + 3, QUICK)) == 4  # a short part: fewer, distinct windows
+
+
+def test_fit_coordinates_round_trip():
+    params = jaxsoft.named_robot("alpha3")
+    obs = ObservationMap(jnp.array([250.0, -40.0]), jnp.array(0.3), jnp.array(1.2))
+    back, obs2 = from_fit(to_fit(params, obs), params)
+    for field in params._fields:
+        np.testing.assert_allclose(getattr(back, field), getattr(params, field), rtol=2e-5, err_msg=field)
+    np.testing.assert_allclose(obs2.apply(jnp.array([[1.0, 0.0]])), obs.apply(jnp.array([[1.0, 0.0]])), rtol=1e-6)
+    np.testing.assert_allclose(obs.apply(jnp.array([[1.0, 0.0]]))[0], [250 + 1.2 * np.cos(0.3), -40 + 1.2 * np.sin(0.3)],
+                               rtol=1e-6)
+    assert len(flat_names(to_fit(params, obs))) == 28  # 24 of the memory model, 4 time constants
+
+
+def test_uncertainty_flags_a_flat_direction_and_matches_gauss_newton():
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(400, 3))
+    J[:, 2] = J[:, 1]  # coordinates 1 and 2 only enter as a sum: one flat direction
+    r = rng.normal(scale=0.5, size=400)
+    fit = FitResult(params=None, observation_map=None, z={"damping": np.zeros(()), "prony_tau_s": np.zeros(2)},
+                    labels=["damping", "prony_tau_s[0]", "prony_tau_s[1]"], jacobian=J, residuals=r, steps=1,
+                    converged=True)
+    unc = uncertainty(fit, 1e-3)
+    c = unc["coordinates"]
+    assert not c["prony_tau_s[0]"]["identifiable"] and not c["prony_tau_s[1]"]["identifiable"]
+    assert c["prony_tau_s[0]"]["sd_z"] is None and c["prony_tau_s[0]"]["reason"] == "flat direction of the loss"
+    assert c["damping"]["identifiable"] and len(unc["flat_directions"]) == 1
+    sigma2 = r @ r / (400 - 3)
+    # damping is nearly orthogonal to the flat direction: its sd is the Gauss-Newton one of the reduced problem
+    Jr = np.stack([J[:, 0], J[:, 1]], axis=1)
+    ref = np.sqrt(sigma2 * np.linalg.solve(Jr.T @ Jr, np.eye(2))[0, 0])
+    assert c["damping"]["sd_z"] == pytest.approx(ref, rel=0.05)
+    assert unc["sigma_mm"] == pytest.approx(np.sqrt(sigma2))
+
+
+def test_robot_file_round_trip_and_errors(tmp_path):
+    params = jaxsoft.named_robot("alpha2")
+    path = tmp_path / "twin.json"
+    save_robot(path, params, name="alpha2-twin", model="memory", period_s=0.25,
+               observation_map={"offset_mm": [1.0, 2.0], "rotation_rad": 0.1, "scale": 1.1}, provenance={"x": 1})
+    rf = load_robot(path)
+    assert rf.name == "alpha2-twin" and rf.model == "memory" and rf.period_s == 0.25 and rf.provenance == {"x": 1}
+    for field in params._fields:
+        np.testing.assert_array_equal(getattr(rf.params, field), getattr(params, field), err_msg=field)
+    name, p2, model = resolve_robot(str(path))
+    assert name == "alpha2-twin" and model == "memory"
+    assert resolve_robot("beta1")[0] == "beta1" and resolve_robot("beta1")[2] is None
+    doc = json.loads(path.read_text())
+    for mutate, match in ((lambda d: d["params"].pop("damping"), "parameter 'damping' is missing"),
+                          (lambda d: d["params"].update(damping=-1.0), "parameter 'damping' must lie in"),
+                          (lambda d: d["params"].update(chamber_gain=[1.0]), r"'chamber_gain' must have shape \(4,\)"),
+                          (lambda d: d.update(format="other"), "'format' must be 'jaxsoft-robot'"),
+                          (lambda d: d.update(model="neural"), "'model' must be one of")):
+        bad = json.loads(json.dumps(doc))
+        mutate(bad)
+        path.write_text(json.dumps(bad))
+        with pytest.raises(ParameterError, match=match):
+            load_robot(path)
+    path.write_text("{not json")
+    with pytest.raises(ParameterError, match="not readable JSON"):
+        load_robot(path)
+    with pytest.raises(UnknownRobotError, match="does not exist"):
+        load_robot(tmp_path / "missing.json")
+
+
+def test_sample_variants_around_the_mold_is_the_default_bit_for_bit():
+    key = jax.random.PRNGKey(7)
+    default = jaxsoft.sample_variants(key, 5)
+    around = jaxsoft.sample_variants(key, 5, around=_params())
+    for field in default._fields:
+        np.testing.assert_array_equal(getattr(around, field), getattr(default, field), err_msg=field)
+
+
+def test_sample_variants_around_a_robot_centres_on_it():
+    twin = jaxsoft.named_robot("alpha1")
+    pop = jaxsoft.sample_variants(jax.random.PRNGKey(3), 4000, spread=0.2, around=twin)
+    np.testing.assert_allclose(np.mean(np.log(pop.chamber_gain), axis=0), np.log(twin.chamber_gain), atol=0.02)
+    np.testing.assert_allclose(np.mean(pop.asymmetry, axis=0), twin.asymmetry, atol=0.02)
+    np.testing.assert_allclose(np.std(np.log(pop.bend_stiffness)), 0.2, rtol=0.05)
+    with pytest.raises(ParameterError, match="one robot's parameters"):
+        jaxsoft.sample_variants(jax.random.PRNGKey(3), 2, around=jaxsoft.named_robots(["alpha0", "beta1"]))
+
+
+def test_cli_refuses_missing_data_and_three_actuators(tmp_path, capsys):
+    assert main(["identify", "--data", str(tmp_path / "none.npz"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such file" in err[0]
+    a, p = _walk(400, m=3)
+    jaxsoft.save_dataset(tmp_path / "three.npz", a, p, robot="sorolex-like", period_s=0.3)
+    assert main(["identify", "--data", str(tmp_path / "three.npz"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the data has 3 actuators" in err[-1]

@@ -32,6 +32,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     ref = json.loads((sweep / "summary.json").read_text())
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
     assert got["elastica_study"] is None and got["streaming"] is None  # neither study in a sweep folder
+    assert got["identify"] is None
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -66,12 +67,22 @@ def _fake_reproduce(out: Path) -> None:
               "streaming": {"label": "stream-4-10-128-0.1", "test_error_pct": 1.13, "closed_loop_error_pct": cl(3.0),
                             "hybrid_robot_steps_per_s": 18000.0, "throughput_batch": 256}}
     (out / "streaming.json").write_text(json.dumps({"benchmark": "window_vs_streaming_lstm", "models": models}))
+    (out / "identify").mkdir()
+    pe = lambda f, k: {"free_run_pct": f, "k_step_pct": k}  # noqa: E731
+    fir = lambda s: {"fir": {"shares": s}}  # noqa: E731
+    (out / "identify" / "identify.json").write_text(json.dumps({  # the keys jaxsoft identify writes
+        "prediction": {"twin": pe(1.5, 1.0), "lstm": pe(2.0, 1.2), "arx": pe(4.0, 2.0), "cubic": pe(3.5, 3.5)},
+        "fit": {"config": {"k_step": 5}}, "non_identifiable": ["valve_conductance"],
+        "fingerprints": {"data": fir([0.7, 0.1, 0.2]), "twin": fir([0.72, 0.1, 0.18])}}))
 
 
 @pytest.mark.slow
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=5)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=6)
+    assert got["identify"]["prediction"]["twin"] == {"free_run_pct": 1.5, "k_step_pct": 1.0}
+    assert got["identify"]["non_identifiable"] == ["valve_conductance"]
+    assert (tmp_path / "fig" / "identify.png").stat().st_size > 5000
     assert got["streaming"]["window"] == {"test_error_pct": 0.74, "hybrid_robot_steps_per_s": 9000.0,
                                           "named/lstm": 1.0, "named/hybrid_w0.1": 2.0, "variants/lstm": 3.0,
                                           "variants/hybrid_w0.1": 4.0}

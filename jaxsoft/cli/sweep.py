@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 0.1 for the hybrid; --weights is the former spelling)")
     parser.add_argument("--solver", choices=("iterative", "ridge"), default="iterative",
                         help="kinematics fit: paper-faithful Adam steps or the exact ridge solve")
-    parser.add_argument("--robots", default="", help="named robots, comma-separated (alpha0,...,beta3)")
+    parser.add_argument("--robots", default="", help="named robots, comma-separated (alpha0,...,beta3); a path "
+                        "ending in .json is a robot file (jaxsoft identify's twin.json)")
     parser.add_argument("--variants", type=int, default=None,
                         help="beta-like variants from --variant-seed (four-chamber), or arms drawn from the "
                              "--E-pa x --nu box with --arm-sampling uniform")
@@ -81,7 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace):
     """The :class:`~jaxsoft.studies.sweep.SweepConfig` the flags describe. Raises ``JaxsoftError`` subclasses."""
-    from .._errors import ConfigError
+    from .._errors import ConfigError, JaxsoftError
     from ..plants._registry import plant_entry
     from ..studies.sweep import SweepConfig, file_sha256, parse_values, parse_weights
 
@@ -104,9 +105,19 @@ def config_from_args(args: argparse.Namespace):
     if robots:
         from ..plants._robots import ROBOT_NAMES
 
-        unknown = [r for r in robots if r not in ROBOT_NAMES]
+        from ..plants._robot_file import is_robot_file, load_robot
+
+        unknown = [r for r in robots if r not in ROBOT_NAMES and not is_robot_file(r)]
         if unknown:
-            raise ConfigError(f"--robots: unknown robots {unknown}; known robots: {', '.join(ROBOT_NAMES)}")
+            raise ConfigError(f"--robots: unknown robots {unknown}; known robots: {', '.join(ROBOT_NAMES)}, "
+                              "or a robot file (a path ending in .json, e.g. jaxsoft identify's twin.json)")
+        for r in robots:
+            if is_robot_file(r):
+                try:
+                    load_robot(r)
+                except JaxsoftError as exc:
+                    raise ConfigError(f"--robots: {exc}") from None
+        robots = tuple(os.path.abspath(r) if is_robot_file(r) else r for r in robots)
     e_pa = nu = ()
     if arm:
         if args.e_pa is None or args.nu is None:

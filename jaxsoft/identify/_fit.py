@@ -289,8 +289,8 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
 
 def parameter_table(fit: FitResult, unc: dict) -> dict:
     """Per fitted scalar: ``value`` (natural units; ``relaxing`` as ``1 / relaxed_ratio - 1``), ``sd`` (same
-    units, delta method; null where not identifiable), ``relative_sd``, ``unit``-free ``coordinate`` kind,
-    ``identifiable`` and ``reason``."""
+    units, delta method; null where not identifiable), the fit coordinate ``z`` and its std ``sd_z``,
+    ``relative_sd`` (log-coordinates), the ``coordinate`` kind, ``identifiable`` and ``reason``."""
     table = {}
     for label, c in unc["coordinates"].items():
         name = label.split("[")[0]
@@ -306,7 +306,7 @@ def parameter_table(fit: FitResult, unc: dict) -> dict:
                 sd_nat = sd
         else:
             sd_nat = None
-        table[label] = {"value": value, "sd": sd_nat,
+        table[label] = {"value": value, "sd": sd_nat, "z": c["z"], "sd_z": sd,
                         "relative_sd": sd if coord in ("log", "log_relaxing") else None, "coordinate": coord,
                         "identifiable": c["identifiable"], "reason": c["reason"]}
     return table

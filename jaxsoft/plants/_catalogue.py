@@ -15,12 +15,13 @@ from ._arm import ARM_WORKSPACE_RAD, SoftArm, arm_params, arm_trajectory
 from ._memory_figures import scale_memory
 from ._pneumatic import FourChamberRobot
 from ._registry import PlantEntry, Population, PopulationSpec, register_plant
-from ._robots import WORKSPACE_HALF_SIDE_MM, WORKSPACE_MM, arm_grid, named_robots, sample_variants
+from ._robot_file import is_robot_file, resolve_robot
+from ._robots import WORKSPACE_HALF_SIDE_MM, WORKSPACE_MM, arm_grid, named_robots, sample_variants, stack_params
 from ._trajectories import TRAJECTORY_NAMES, trajectory
 
 
 def _four_chamber_population(config: PopulationSpec) -> Population:
-    """Named robots first (``config.robots``), then ``config.variants`` beta-like variants; with
+    """Named robots (or robot files, paths ending in ``.json``) first (``config.robots``), then ``config.variants`` beta-like variants; with
     ``config.memory_scales`` that population once per memory strength (groups ``m=0.5``, ...)."""
     base = _four_chamber_robots(config)
     scales = tuple(config.memory_scales)
@@ -36,9 +37,15 @@ def _four_chamber_population(config: PopulationSpec) -> Population:
 def _four_chamber_robots(config: PopulationSpec) -> Population:
     parts, names, groups = [], [], []
     if config.robots:
-        parts.append(named_robots(list(config.robots)))
-        names += list(config.robots)
-        groups += [n.rstrip("0123456789") for n in config.robots]
+        files = [r for r in config.robots if is_robot_file(r)]
+        if not files:
+            parts.append(named_robots(list(config.robots)))
+            names += list(config.robots)
+        else:  # robot files (jaxsoft identify's twin.json) beside named robots
+            resolved = [resolve_robot(r) for r in config.robots]
+            parts.append(stack_params([params for _, params, _ in resolved]))
+            names += [name for name, _, _ in resolved]
+        groups += [n.rstrip("0123456789") for n in names[-len(config.robots):]]
     if config.variants:
         parts.append(sample_variants(jax.random.PRNGKey(config.variant_seed), config.variants, spread=config.spread))
         names += [f"variant{i}" for i in range(config.variants)]

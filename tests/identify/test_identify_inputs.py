@@ -159,3 +159,26 @@ def test_cli_refuses_missing_data_and_three_actuators(tmp_path, capsys):
     assert main(["identify", "--data", str(tmp_path / "three.npz"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "the data has 3 actuators" in err[-1]
+
+
+def test_a_robot_file_joins_a_sweep_population(tmp_path):
+    import argparse
+
+    from jaxsoft.cli import sweep
+    from jaxsoft.plants import PopulationSpec, plant_entry
+
+    twin = jaxsoft.named_robot("beta3")._replace(damping=jnp.asarray(4e-4, jnp.float32))
+    path = tmp_path / "twin.json"
+    save_robot(path, twin, name="twin")
+    parser = argparse.ArgumentParser()
+    sweep.add_arguments(parser)
+    args = parser.parse_args(["--out", str(tmp_path / "s"), "--robots", f"alpha0,{path}", "--random-init", "1-2-4"])
+    config = sweep.config_from_args(args)
+    assert config.robots == ("alpha0", str(path.resolve()))
+    pop = plant_entry("four_chamber").population(PopulationSpec.of(config))
+    assert pop.names == ("alpha0", "twin") and pop.groups == ("alpha", "twin")
+    np.testing.assert_array_equal(pop.params.damping[1], twin.damping)
+    np.testing.assert_array_equal(pop.params.chamber_gain[0], jaxsoft.named_robot("alpha0").chamber_gain)
+    bad = parser.parse_args(["--out", str(tmp_path / "s"), "--robots", str(tmp_path / "no.json"), "--random-init", "1-2-4"])
+    with pytest.raises(ConfigError, match="--robots: robot file .* does not exist"):
+        sweep.config_from_args(bad)

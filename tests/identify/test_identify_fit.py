@@ -1,0 +1,80 @@
+"""identify on simulated robots (slow: each fit compiles the plant's forward-mode Jacobian, about 2 minutes on
+the 2-core CPU): a robot with hidden, randomly drawn parameters recovered within the fit's own uncertainty,
+through the CLI end to end; the quasi-static robot's data leave the memory parameters near zero or flagged."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import jaxsoft
+from jaxsoft.cli import main
+from jaxsoft.identify import identify
+from jaxsoft.identify._coords import ObservationMap, flat_names, to_fit
+from jaxsoft.plants._robots import _params, index_params
+
+# The parameters identify does not fit stay at the base (the mold's nominal robot): the hidden robot has them too.
+_UNFITTED = ("length_m", "radius_m", "mass_kg", "slip_angle_rad", "supply_pressure_bar", "critical_ratio",
+             "regulator_band_bar", "volume_compliance", "actuation_noise_bar", "sensor_noise_mm", "chamber_tau_s")
+#: Stated tolerance beside 4 standard deviations: 0.3 on a log- or logit-coordinate (30 %), 0.05 on the asymmetry
+#: and the rotation (rad), 1 mm on the offset.
+_LOG_TOL, _RAW_TOL = 0.3, 0.05
+
+
+def _hidden_robot(seed: int):
+    base = _params()
+    drawn = index_params(jaxsoft.sample_variants(jax.random.PRNGKey(seed), 1, spread=0.25), 0)
+    return drawn._replace(**{k: getattr(base, k) for k in _UNFITTED})
+
+
+@pytest.mark.slow
+def test_hidden_robot_is_recovered_through_the_cli(tmp_path, capsys):
+    hidden = _hidden_robot(11)  # drawn from the mold; the fit starts at the nominal robot and never sees it
+    plant = jaxsoft.FourChamberRobot(period_s=0.3)
+    a, p = jaxsoft.collect(plant, hidden, jax.random.PRNGKey(5), n_samples=1500)
+    data = tmp_path / "hidden.npz"
+    jaxsoft.save_dataset(data, np.asarray(a), np.asarray(p), robot="hidden", period_s=0.3)
+    out = tmp_path / "twin"
+    assert main(["identify", "--data", str(data), "--out", str(out), "--quick", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    doc = json.loads((out / "identify.json").read_text())
+    assert printed["parameters"] == doc["parameters"]
+    assert (out / "heldout.png").stat().st_size > 5000 and "## Held-out prediction" in (out / "report.md").read_text()
+    truth = to_fit(hidden, ObservationMap(np.zeros(2), np.zeros(()), np.ones(())))
+    truth = {k: v for k, v in truth.items() if k != "chamber_tau_s"}
+    z_true = dict(zip(flat_names(truth), np.concatenate([np.ravel(truth[k]) for k in sorted(truth)])))
+    fitted = [k for k, v in doc["parameters"].items() if v["identifiable"]]
+    assert {"chamber_gain[0]", "bend_stiffness", "asymmetry[0]", "damping"} <= set(fitted)
+    misses = []
+    for label in fitted:
+        c = doc["parameters"][label]
+        z, sd_z = c["z"], c["sd_z"]
+        tol = _RAW_TOL if c["coordinate"] == "raw" else _LOG_TOL
+        if label.startswith("offset_mm"):
+            tol = 1.0  # mm
+        dev = abs(z - z_true[label])
+        if dev > max(4 * sd_z, tol):
+            misses.append(f"{label}: fitted {z:.3f}, true {z_true[label]:.3f}, sd {sd_z:.3f}")
+    assert not misses, misses
+    pr = doc["prediction"]
+    assert pr["twin"]["free_run_pct"] < pr["cubic"]["free_run_pct"] and pr["twin"]["free_run_pct"] < 2.0
+    # the twin runs as a robot: collect from it, and a population of its mold around it
+    twin = jaxsoft.load_robot(out / "twin.json")
+    assert twin.model == "memory" and twin.provenance["data"] == str(data)
+    assert main(["collect", "--robot", str(out / "twin.json"), "--samples", "30", "--out", str(tmp_path / "t.npz")]) == 0
+    assert jaxsoft.load_dataset(tmp_path / "t.npz").robot == "twin"
+    pop = jaxsoft.sample_variants(jax.random.PRNGKey(0), 3, around=twin.params)
+    assert pop.chamber_gain.shape == (3, 4)
+
+
+@pytest.mark.slow
+def test_quasi_static_data_leave_memory_near_zero_or_flagged():
+    plant = jaxsoft.FourChamberRobot(period_s=0.3, model="quasi_static")
+    a, p = jaxsoft.collect(plant, jaxsoft.named_robot("alpha0"), jax.random.PRNGKey(2), n_samples=1200)
+    result = identify(np.asarray(p), np.asarray(a), period_s=0.3, quick=True, baselines=False)
+    table = result.parameters
+    relax, fric = table["relaxing"], table["friction_moment"]
+    assert (not relax["identifiable"]) or relax["value"] < 0.05, relax
+    assert (not fric["identifiable"]) or fric["value"] < 0.25 * 2.4e-4, fric
+    assert result.prediction["twin"]["free_run_pct"] < result.prediction["cubic"]["free_run_pct"] + 0.5

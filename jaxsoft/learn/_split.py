@@ -74,6 +74,10 @@ class TrainResult:
         train_time_s: wall time of the training loop, compilation included.
         compile_time_s: time of the first epoch minus the median epoch time (an estimate).
         n_samples: dataset size ``T``; split sizes in ``split_sizes``.
+        prefixes: for each epoch budget asked of the training (``budgets`` of
+            :func:`~jaxsoft.learn.train_lstm_group`), the result that the same training with
+            ``max_epochs`` set to that budget gives: early stopping only looks back, so a shorter budget's
+            run is the first epochs of this one. Not part of :meth:`summary`.
     """
 
     config: LSTMConfig
@@ -89,6 +93,20 @@ class TrainResult:
     n_samples: int
     split_sizes: tuple
     train_config: TrainConfig
+    prefixes: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    @classmethod
+    def from_summary(cls, config: LSTMConfig, params: LSTMParams, summary: dict) -> TrainResult:
+        """The result back from its :meth:`summary` and weights (e.g. a checkpoint saved with
+        ``extra=result.summary()``); ``prefixes`` are not kept."""
+        tc = dict(summary["train_config"])
+        tc["split"] = tuple(tc["split"])
+        return cls(config=config, params=params, history=list(summary.get("history", [])),
+                   best_epoch=int(summary["best_epoch"]), epochs_run=int(summary["epochs_run"]),
+                   stopped_early=bool(summary["stopped_early"]), val_error_pct=float(summary["val_error_pct"]),
+                   test_error_pct=float(summary["test_error_pct"]), train_time_s=float(summary["train_time_s"]),
+                   compile_time_s=float(summary["compile_time_s"]), n_samples=int(summary["n_samples"]),
+                   split_sizes=tuple(summary["split_sizes"]), train_config=TrainConfig(**tc))
 
     def summary(self) -> dict:
         """JSON-friendly summary (no weights)."""

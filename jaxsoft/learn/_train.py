@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -188,6 +188,7 @@ def train_lstm_group(
     seeds: Sequence[int] | None = None,
     progress: bool = True,
     desc: str | None = None,
+    budgets: Sequence[int] = (),
 ) -> list[TrainResult]:
     """Train several models of equal shape together (vmapped over a model axis).
 
@@ -200,6 +201,9 @@ def train_lstm_group(
         train_config: optimisation settings; ``seed`` is used when ``seeds`` is ``None``.
         seeds: one seed per model (default: ``train_config.seed`` for all).
         progress: show a tqdm bar (one tick per epoch, train and validation loss).
+        budgets: shorter epoch budgets (each in ``1 .. max_epochs``) whose results to keep as well: each
+            result's ``prefixes[b]`` is what this training with ``max_epochs=b`` gives (the first ``b``
+            epochs of this run: early stopping only looks back), at no extra training.
     Returns:
         one :class:`TrainResult` per configuration, each early-stopped on its own validation loss.
     """
@@ -212,6 +216,9 @@ def train_lstm_group(
     for c in configs:
         if dataclasses.replace(c, dropout=0.0) != base:
             raise ConfigError(f"configs trained together must differ only in dropout: {configs[0]} vs {c}")
+    budgets = sorted({int(b) for b in budgets})
+    if any(b < 1 or b > train_config.max_epochs for b in budgets):
+        raise ConfigError(f"budgets must lie in 1 .. max_epochs ({train_config.max_epochs}), got {budgets}")
     seeds = [train_config.seed] * len(configs) if seeds is None else list(seeds)
     if len(seeds) != len(configs):
         raise ConfigError(f"{len(seeds)} seeds for {len(configs)} configs")
@@ -259,6 +266,7 @@ def train_lstm_group(
     best_vars = variables
     histories: list[list[dict]] = [[] for _ in range(M)]
     epoch_times = []
+    snapshots: dict[int, _Snapshot] = {}
 
     bar = None
     if progress:
@@ -293,6 +301,9 @@ def train_lstm_group(
                 post["active"] = int(active.sum())
             bar.set_postfix(post)
             bar.update(1)
+        if ep in budgets:
+            snapshots[ep] = _Snapshot(best_vars, best_epoch.copy(), np.where(active, ep, stopped_at),
+                                      ~active, [len(h) for h in histories], time.perf_counter() - t_start)
         if not active.any():
             break
     train_time = time.perf_counter() - t_start
@@ -300,31 +311,51 @@ def train_lstm_group(
         bar.close()
 
     err_m = _error_fn(base, len(configs))
-    test_err = np.asarray(err_m(best_vars, x_te, a_te, norm))
-    val_err = np.asarray(err_m(best_vars, x_va, a_va, norm))
     compile_est = max(0.0, epoch_times[0] - float(np.median(epoch_times))) if epoch_times else 0.0
+    final = _Snapshot(best_vars, best_epoch, stopped_at, ~active, [len(h) for h in histories], train_time)
 
-    results = []
-    for m, c in enumerate(configs):
-        vars_m = jax.tree_util.tree_map(lambda v: v[m], best_vars)
-        results.append(
-            TrainResult(
-                config=c,
-                params=LSTMParams(variables=vars_m, norm=norm),
-                history=histories[m],
-                best_epoch=int(best_epoch[m]),
-                epochs_run=int(min(stopped_at[m], len(histories[m]))),
-                stopped_early=bool(not active[m]),
-                val_error_pct=float(val_err[m]),
-                test_error_pct=float(test_err[m]),
-                train_time_s=train_time,
-                compile_time_s=compile_est,
-                n_samples=T,
-                split_sizes=(i_val, i_test - i_val, n - i_test),
-                train_config=dataclasses.replace(tc, seed=int(seeds[m])),
+    def results_of(snap: _Snapshot, max_epochs: int) -> list[TrainResult]:
+        test_err = np.asarray(err_m(snap.best_vars, x_te, a_te, norm))
+        val_err = np.asarray(err_m(snap.best_vars, x_va, a_va, norm))
+        out = []
+        for m, c in enumerate(configs):
+            vars_m = jax.tree_util.tree_map(lambda v: v[m], snap.best_vars)
+            out.append(
+                TrainResult(
+                    config=c,
+                    params=LSTMParams(variables=vars_m, norm=norm),
+                    history=histories[m][: snap.n_history[m]],
+                    best_epoch=int(snap.best_epoch[m]),
+                    epochs_run=int(min(snap.stopped_at[m], snap.n_history[m])),
+                    stopped_early=bool(snap.stopped_early[m]),
+                    val_error_pct=float(val_err[m]),
+                    test_error_pct=float(test_err[m]),
+                    train_time_s=snap.time_s,
+                    compile_time_s=compile_est,
+                    n_samples=T,
+                    split_sizes=(i_val, i_test - i_val, n - i_test),
+                    train_config=dataclasses.replace(tc, seed=int(seeds[m]), max_epochs=max_epochs),
+                )
             )
-        )
+        return out
+
+    results = results_of(final, tc.max_epochs)
+    for b in budgets:
+        # A budget past the epoch where every model stopped gives the final state.
+        for r, p in zip(results, results_of(snapshots.get(b, final), b)):
+            r.prefixes[b] = p
     return results
+
+
+class _Snapshot(NamedTuple):
+    """The training's bookkeeping at the end of one epoch (per model): what a shorter budget returns."""
+
+    best_vars: object
+    best_epoch: np.ndarray
+    stopped_at: np.ndarray
+    stopped_early: np.ndarray
+    n_history: list
+    time_s: float
 
 
 def train_lstm(
@@ -334,6 +365,7 @@ def train_lstm(
     train_config: TrainConfig = TrainConfig(),
     *,
     progress: bool = True,
+    budgets: Sequence[int] = (),
 ) -> TrainResult:
     """Train one LSTM controller on a run (see the module docstring).
 
@@ -346,6 +378,8 @@ def train_lstm(
             ``positions[t + 1]``.
         train_config: optimisation settings (learning rate, batch, epochs, patience, split, seed).
         progress: show a tqdm bar (one tick per epoch).
+        budgets: shorter epoch budgets whose results to keep in ``result.prefixes`` (see
+            :func:`train_lstm_group`); not for a streaming configuration.
 
     Returns:
         A :class:`TrainResult`: ``params`` (the ``LSTMParams`` of the best validation epoch, with the
@@ -374,5 +408,8 @@ def train_lstm(
     if config.streaming:
         from ._train_stream import train_streaming_lstm
 
+        if budgets:
+            raise ConfigError("budgets are not available for a streaming LSTM")
         return train_streaming_lstm(config, positions, actions, train_config, progress=progress)
-    return train_lstm_group([config], positions, actions, train_config, progress=progress, desc=config.label)[0]
+    return train_lstm_group([config], positions, actions, train_config, progress=progress, desc=config.label,
+                            budgets=budgets)[0]

@@ -68,6 +68,28 @@ def test_vmapped_group_matches_separate_training(trained, run):
         train_lstm_group([TINY, dataclasses.replace(TINY, hidden=8)], positions, actions, TC, progress=False)
 
 
+def test_budget_prefix_equals_a_shorter_training(run):
+    """``prefixes[b]`` of a long training is, bit for bit, the training with ``max_epochs=b``: at a budget
+    before early stopping (b = 2) and at one after every model stopped (b = max_epochs)."""
+    actions, positions = run
+    long_tc = dataclasses.replace(TC, max_epochs=8, patience=1)
+    full = train_lstm(TINY, positions, actions, long_tc, progress=False, budgets=(2, 8))
+    assert full.prefixes[2].epochs_run == 2 and full.prefixes[2].train_config.max_epochs == 2
+    for b in (2, 8):
+        short = train_lstm(TINY, positions, actions, dataclasses.replace(long_tc, max_epochs=b), progress=False)
+        pre = full.prefixes[b]
+        for a, c in zip(jax.tree_util.tree_leaves(short.params), jax.tree_util.tree_leaves(pre.params)):
+            np.testing.assert_array_equal(a, c)
+        assert (pre.best_epoch, pre.epochs_run, pre.stopped_early) == (short.best_epoch, short.epochs_run,
+                                                                       short.stopped_early)
+        assert pre.test_error_pct == short.test_error_pct and pre.val_error_pct == short.val_error_pct
+        assert [h["val_loss"] for h in pre.history] == [h["val_loss"] for h in short.history]
+        assert pre.summary()["train_config"] == short.summary()["train_config"]
+    assert "prefixes" not in full.summary()
+    with pytest.raises(ConfigError, match="budgets must lie in 1 .. max_epochs"):
+        train_lstm(TINY, positions, actions, long_tc, progress=False, budgets=(9,))
+
+
 def test_evaluate_reports_the_same_error_definition(trained, run):
     actions, positions = run
     n = len(actions) - TINY.window

@@ -29,6 +29,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="time `jaxsoft reproduce --quick` instead")
     parser.add_argument("--out", default=None, help="also write the JSON here")
+    parser.add_argument("--keep", default=None, metavar="DIR",
+                        help="copy the command's output folder here (its report and stage records)")
     parser.add_argument("extra", nargs="*", help="further flags for jaxsoft reproduce (after --)")
     args = parser.parse_args(argv)
 
@@ -50,6 +52,10 @@ def main(argv=None) -> int:
             print(json.dumps({"error": f"jaxsoft reproduce exited {proc.returncode}"}))
             return 1
         results = json.loads((out / "results.json").read_text())
+        if args.keep:
+            import shutil
+
+            shutil.copytree(out, args.keep, dirs_exist_ok=True, ignore=shutil.ignore_patterns("*.msgpack", "*.npz"))
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 cwd=Path(__file__).resolve().parent).stdout.strip() or None

@@ -31,6 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Table 1's recurrent cells: lstm (the paper's five rows, the default: the full run's "
                              "time budget) or lstm,gru (the same five with a GRU as well, ten rows; about twice "
                              "the table1 stage's time)")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="processes: 2 runs the simulation study, Fig. 5B and a share of Table 1 in a second "
+                             "process beside the main one (default: 2 where this process may use two cores or "
+                             "more, else 1)")
     parser.add_argument("--no-xla-cache", action="store_true",
                         help="do not use the persistent XLA compilation cache ($JAXSOFT_XLA_CACHE, else one already "
                              "set by JAX_COMPILATION_CACHE_DIR, else ~/.cache/jaxsoft/xla)")
@@ -55,6 +59,13 @@ def _use_xla_cache(off: bool) -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     except (OSError, AttributeError):
         pass  # an unwritable home: run without the cache
+
+
+def default_jobs() -> int:
+    """``--jobs`` by default: 2 where this process may use two cores or more, else 1."""
+    from .._parallel import default_workers
+
+    return 2 if default_workers() >= 2 else 1
 
 
 def select_stages(text: str | None, beyond: bool) -> tuple[str, ...]:
@@ -99,7 +110,11 @@ def run(args: argparse.Namespace) -> int:
     if cells != ["lstm"]:
         config = config.with_table1_cells(tuple(cells))
     stages = select_stages(args.stages, args.beyond)
-    config = dataclasses.replace(config, plant_models=parse_plant_models(args.plant_models))
+    config = dataclasses.replace(config, plant_models=parse_plant_models(args.plant_models),
+                                 sim_diagnostics=bool(args.beyond and not args.quick))
+    jobs = default_jobs() if args.jobs is None else args.jobs
+    if jobs not in (1, 2):
+        raise CLIError(f"--jobs must be 1 or 2, got {args.jobs}")
     check_output(args.out, folder=True)
     try:
         os.makedirs(args.out, exist_ok=True)
@@ -107,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--out {args.out!r}: cannot create the folder ({exc.strerror})") from None
     _use_xla_cache(args.no_xla_cache)  # after the checks: a refused command changes no global setting
     try:
-        reproduce(args.out, config, stages=stages, force=args.force)
+        reproduce(args.out, config, stages=stages, force=args.force, jobs=jobs)
     except JaxsoftError as exc:
         raise CLIError(str(exc)) from None
     return 0

@@ -110,6 +110,7 @@ def reproduce(
     stages: tuple = PAPER_STAGES,
     force: bool = False,
     log: Callable[[str], None] | None = None,
+    jobs: int = 1,
 ) -> dict:
     """Run (or load from cache) every stage and write ``OUT/report.md`` and ``OUT/results.json``.
 
@@ -120,6 +121,8 @@ def reproduce(
             experiments (``PAPER_STAGES``), ``STAGES`` for every stage beyond them as well.
         force: recompute stages even when cached.
         log: progress sink (default: print to stderr).
+        jobs: processes; with 2 a side process (``_lanes``) takes the simulation study, Fig. 5B and a share
+            of Table 1 beside the main one (the command line's default on a machine with two cores or more).
 
     Returns:
         the ``results.json`` dict (every stage's figures beside the paper's, timings, ``plant_models``);
@@ -144,13 +147,23 @@ def reproduce(
     t_start = time.perf_counter()
     by_model: dict[str, dict] = {}
     timing: dict[str, Any] = {"stages": {}}
+    if jobs < 1:
+        raise ConfigError(f"jobs must be >= 1, got {jobs}")
     for k, model in enumerate(config.plant_models):
         main_model = k == 0
         run = _Run(out if main_model else out / model, config, log, model)
         # the simulation study's arm (and the rod study's) has no plant model and the adaptive study runs on
         # the main model: they run once, with the main model's stages
         names = [n for n in STAGES if main_model or n not in MAIN_MODEL_ONLY_STAGES]
-        by_model[model] = _run_stages(run, names, stages, force, log, timing, "" if main_model else f"{model}/")
+        lane = _start_lane(run, stages, force, log) if main_model and jobs >= 2 else None
+        try:
+            by_model[model] = _run_stages(run, names, stages, force, log, timing,
+                                          "" if main_model else f"{model}/")
+        finally:
+            if lane is not None:
+                lane.close()
+                run.objects.pop("lane", None)
+    timing["stages"] = {k: timing["stages"][k] for k in sorted(timing["stages"], key=_stage_order)}
     timing["total_s"] = time.perf_counter() - t_start
     flat_timing = {k: v["wall_s"] for k, v in timing["stages"].items()}
     flat_timing["total"] = float(sum(v["wall_s"] for v in timing["stages"].values()))
@@ -165,7 +178,8 @@ def reproduce(
     res_json["plant_models"] = list(config.plant_models)
     res_json["stage_times_s"] = {k: {"wall_s": round(v["wall_s"], 2),
                                      "cpu_s": None if v.get("cpu_s") is None else round(v["cpu_s"], 2),
-                                     "cached": v["cached"]} for k, v in timing["stages"].items()}
+                                     "cached": v["cached"], "process": v.get("lane", "main")}
+                                 for k, v in timing["stages"].items()}
     ran = {name.rpartition("/")[2] for name in timing["stages"]}
     res_json["not_run"] = {s: BEYOND_COMMANDS[s] for s in BEYOND_COMMANDS if s not in ran}
     others = [m for m in ("memory", "quasi_static") if m not in config.plant_models]
@@ -186,12 +200,49 @@ def reproduce(
     return res_json
 
 
+def _stage_order(label: str) -> tuple:
+    model, _, name = label.rpartition("/")
+    return (model != "", model, STAGES.index(name) if name in STAGES else len(STAGES))
+
+
+def _start_lane(run: _Run, requested, force: bool, log):
+    """The side lane for the requested stages that are not cached, or ``None`` when it has nothing to do."""
+    from ._lanes import SideLane, plan_lanes
+
+    todo = [s for s in requested if force or run.load_stage(s) is None]
+    plan = plan_lanes(run.config, todo)
+    if not plan.side:
+        return None
+    lane = SideLane(run.out, run.config, plan, log, force)
+    run.objects["lane"] = lane
+    return lane
+
+
+def _lane_order(names, lane) -> list:
+    """With a side lane the main process does its own stages first and Table 1 (whose rows the side lane
+    shares) after Tables 2-4, then collects the side lane's stages."""
+    if lane is None:
+        return list(names)
+    own = [n for n in names if not lane.plan.owns(n) and n != "table1"]
+    return own + [n for n in names if n == "table1"] + [n for n in names if lane.plan.owns(n)]
+
+
 def _run_stages(run: _Run, names, requested, force: bool, log, timing: dict, prefix: str) -> dict:
     """Run (or load) the stages ``names`` of one plant model; timings under ``prefix + name``."""
     results: dict[str, dict] = {}
+    lane = run.objects.get("lane")
+    names = _lane_order(names, lane)
     n = len(names)
     for i, name in enumerate(names, 1):
         label = f"{prefix}{name}"
+        if lane is not None and lane.plan.owns(name) and name in requested and lane.wait(name):
+            done = run.load_stage(name)
+            if done is not None:
+                log(f"[{i}/{n}] {label}: done by the side lane in {done['wall_s']:.1f} s")
+                results[name] = done["result"]
+                timing["stages"][label] = {"wall_s": done["wall_s"], "cpu_s": done.get("cpu_s"), "cached": False,
+                                           "lane": "side"}
+                continue
         cached = None if force else run.load_stage(name)
         if name not in requested and cached is None:
             continue

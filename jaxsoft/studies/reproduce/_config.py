@@ -86,6 +86,9 @@ class ReproduceConfig:
             the first is the main one (top-level figures of ``results.json``, ``OUT/``), each other one is
             reported beside it (``OUT/<model>/``). The simulation study's arm is the same for all. Default:
             the default plant alone (``jaxsoft reproduce --plant-models memory,quasi_static`` adds the other).
+        sim_diagnostics: the simulation study also runs its diagnostics (other CC gains and hybrid weights,
+            the noise-free nominal arm; they explain the result, nothing is chosen from them): beyond the
+            paper, so ``jaxsoft reproduce --beyond`` turns them on.
     """
 
     quick: bool = False
@@ -106,6 +109,7 @@ class ReproduceConfig:
     calib_compare_steps: int = 1000
     chunk: int = 64
     plant_models: tuple = ("memory",)
+    sim_diagnostics: bool = False
 
     def __post_init__(self):
         from ..._errors import ConfigError

@@ -290,6 +290,8 @@ def _section_table1(stages: dict, c: ReproduceConfig) -> list[str]:
     L = ["## Table 1: LSTM test error" + (" (and the GRU in place of the LSTM)" if gru else ""), "",
          f"Trained on the first {t1.get('n_samples')} samples, at most {c.table1_max_epochs} epoch(s) each "
          f"(the epoch budget is what the full run's time limit allows for {len(t1['table'])} models on a 2-core CPU)."
+         + (f" Row {t1['timing']['reused']['config']} is the main LSTM's training stopped at that budget: "
+            f"{t1['timing']['reused']['from']}." if t1.get("timing", {}).get("reused") else "")
          + (" The paper has no GRU rows; the ranking below compares the configurations the paper has."
             if gru else ""), "",
          "| layers-window-hidden-dropout | ours (%) | paper (%) | best epoch / epochs |", "| --- | --- | --- | --- |"]
@@ -456,12 +458,16 @@ def _section_timing(timing: dict) -> list[str]:
     L = ["## Wall time per stage", "",
          "CPU time is this process's (all threads); on a shared machine wall time exceeds it by the time other "
          "processes held the cores.", "",
-         "| stage | wall time (s) | CPU time (s) | from cache |", "| --- | --- | --- | --- |"]
+         "| stage | wall time (s) | CPU time (s) | from cache | process |", "| --- | --- | --- | --- | --- |"]
     for name, st in timing.get("stages", {}).items():
         cpu = "-" if st.get("cpu_s") is None else f"{st['cpu_s']:.1f}"
-        L.append(f"| {name} | {st['wall_s']:.1f} | {cpu} | {'yes' if st['cached'] else 'no'} |")
+        L.append(f"| {name} | {st['wall_s']:.1f} | {cpu} | {'yes' if st['cached'] else 'no'} | "
+                 f"{st.get('lane', 'main')} |")
     total_stages = sum(st["wall_s"] for st in timing.get("stages", {}).values())
-    L += ["", f"Sum of the stage wall times (as computed): {total_stages:.1f} s. "
+    side = [name for name, st in timing.get("stages", {}).items() if st.get("lane") == "side"]
+    L += ["", f"Sum of the stage wall times (as computed): {total_stages:.1f} s"
+          + (f"; {', '.join(side)} ran in the side process beside the main one (`--jobs 2`), so the sum exceeds "
+             "the invocation's wall time. " if side else ". ") +
           f"Wall time of this invocation: {timing.get('total_s', 0):.1f} s on {platform.machine()} "
           f"({os.cpu_count()} CPU cores, 1-minute load average {timing.get('load_average_1min_at_end')} at the "
           f"end), Python {sys.version.split()[0]}. Cached stages show the wall time of the run that computed "

@@ -40,11 +40,28 @@ def _stage_train(run: _Run) -> dict:
     ds = _dataset(run)
     cfg = _lstm_config(c.lstm)
     tc = TrainConfig(max_epochs=c.max_epochs, patience=c.patience, seed=c.seed)
-    res = train_lstm(cfg, ds.positions, ds.actions, tc, progress=True)
+    reuse = _table1_reuses_main(c, ds.n_samples)
+    res = train_lstm(cfg, ds.positions, ds.actions, tc, progress=True,
+                     budgets=(c.table1_max_epochs,) if reuse else ())
     save_checkpoint(run.cache_dir / "lstm.msgpack", cfg, res.params, extra=res.summary())
+    if reuse:
+        pre = res.prefixes[c.table1_max_epochs]
+        save_checkpoint(run.cache_dir / _TABLE1_MAIN_ROW, cfg, pre.params, extra=pre.summary())
     s = res.summary()
     s.pop("history", None)
     return s
+
+
+#: The main LSTM's first ``table1_max_epochs`` epochs, saved by the train stage as Table 1's row of that label.
+_TABLE1_MAIN_ROW = "lstm_table1_budget.msgpack"
+
+
+def _table1_reuses_main(c, n_samples: int) -> bool:
+    """Whether Table 1's row ``c.lstm`` is the main training's first ``table1_max_epochs`` epochs: the same
+    configuration, data (Table 1 on every sample), seed and settings, and a budget within the main one.
+    Early stopping only looks back, so that prefix is what training the row on its own gives."""
+    return (c.lstm in c.table1_configs and c.table1_samples >= n_samples
+            and c.table1_max_epochs <= c.max_epochs)
 
 
 def _lstm(run: _Run):
@@ -66,16 +83,47 @@ def _stage_fig5b(run: _Run) -> dict:
 
 
 def _stage_table1(run: _Run) -> dict:
-    from .._table1 import run_table1
-    from ...learn._train import TEST_ERROR_DEFINITION, TrainConfig
+    """Table 1: every configuration's row, from (in this order) the train stage's budget prefix, a row
+    saved by an interrupted run or by the side lane (``_lanes``), or trained here (equal shapes together)."""
+    from .._table1 import _groups
+    from ...learn._train import TEST_ERROR_DEFINITION
 
     c = run.config
-    ds = _dataset(run)
-    n = min(c.table1_samples, ds.n_samples)
+    positions, actions, n = _table1_data(run)
     configs = [_lstm_config(label) for label in c.table1_configs]
-    tc = TrainConfig(max_epochs=c.table1_max_epochs, patience=c.patience, seed=c.seed)
-    positions, actions = ds.positions[: n + 1], ds.actions[:n]
-    results, timing = run_table1(positions, actions, tc, configs=configs, vmap=True, progress=True)
+    rows: dict[str, object] = {}
+    groups: list[dict] = []
+    main_row = _table1_main_row(run, configs)
+    if main_row is not None:
+        rows[main_row.config.label] = main_row
+    rows.update(_saved_table1_rows(run, [cfg for cfg in configs if cfg.label not in rows]))
+    lane = run.objects.get("lane")
+    lane_tasks = [t for t in (lane.plan.side if lane is not None else ()) if t.startswith("table1:")]
+    lane_labels = {label for t in lane_tasks for label in t.removeprefix("table1:").split("+")}
+
+    def train_here(todo):
+        for idx in _groups(todo, True):
+            groups.append(train_table1_group(run, tuple(todo[i].label for i in idx), progress=True))
+        rows.update(_saved_table1_rows(run, todo))
+
+    train_here([cfg for cfg in configs if cfg.label not in rows and cfg.label not in lane_labels])
+    for task in lane_tasks:
+        labels = task.removeprefix("table1:").split("+")
+        if all(label in rows for label in labels):
+            continue
+        ok = lane.wait(task)
+        todo = [cfg for cfg in configs if cfg.label in labels]
+        got = _saved_table1_rows(run, todo) if ok else {}
+        rows.update(got)
+        if got:
+            groups.append({"configs": labels, "wall_s": lane.task_wall_s(task), "lane": "side"})
+        train_here([cfg for cfg in todo if cfg.label not in rows])
+    train_here([cfg for cfg in configs if cfg.label not in rows])  # a row the lane reported but did not save
+    results = [rows[cfg.label] for cfg in configs]
+    timing = {"total_wall_s": float(sum(g["wall_s"] for g in groups)), "groups": groups, "vmap": True}
+    if main_row is not None:
+        timing["reused"] = {"config": main_row.config.label,
+                            "from": f"the train stage's first {c.table1_max_epochs} epochs (same data, seed, settings)"}
     table = {}
     for r in results:
         e = _test_window_errors(r, positions, actions)
@@ -83,6 +131,72 @@ def _stage_table1(run: _Run) -> dict:
     details = {r.config.label: {k: v for k, v in r.summary().items() if k != "history"} for r in results}
     return {"table": table, "details": details, "timing": timing, "n_samples": n,
             "definition": TEST_ERROR_DEFINITION}
+
+
+def _table1_data(run: _Run):
+    c = run.config
+    ds = _dataset(run)
+    n = min(c.table1_samples, ds.n_samples)
+    return ds.positions[: n + 1], ds.actions[:n], n
+
+
+def _table1_row_path(run: _Run, label: str):
+    return run.cache_dir / "table1_rows" / f"{label}.msgpack"
+
+
+def train_table1_group(run: _Run, labels: tuple, *, progress: bool) -> dict:
+    """Train one group of Table 1 configurations (equal shapes, vmapped) and save each row's checkpoint
+    (weights and training summary, keyed by the configuration's hash) to ``OUT/cache/table1_rows/``;
+    returns the group's timing entry."""
+    from .._table1 import run_table1
+    from ...learn._checkpoint import save_checkpoint
+    from ...learn._train import TrainConfig
+
+    c = run.config
+    positions, actions, _ = _table1_data(run)
+    configs = [_lstm_config(label) for label in labels]
+    tc = TrainConfig(max_epochs=c.table1_max_epochs, patience=c.patience, seed=c.seed)
+    results, timing = run_table1(positions, actions, tc, configs=configs, vmap=True, progress=progress)
+    for r in results:
+        save_checkpoint(_table1_row_path(run, r.config.label), r.config, r.params,
+                        extra={"config_hash": c.hash(), "summary": r.summary()})
+    return {"configs": list(labels), "wall_s": timing["total_wall_s"], "lane": "main" if progress else "side"}
+
+
+def _saved_table1_rows(run: _Run, configs) -> dict:
+    """The rows of ``configs`` saved for this configuration (by an earlier, interrupted run or the side
+    lane), as ``TrainResult``; a missing, unreadable or other-configuration file is left out."""
+    from ..._errors import CheckpointError
+    from ...learn._checkpoint import load_checkpoint
+    from ...learn._train import TrainResult
+
+    rows = {}
+    for cfg in configs:
+        path = _table1_row_path(run, cfg.label)
+        if not path.is_file():
+            continue
+        try:
+            cfg_, params, extra = load_checkpoint(path, cfg)
+        except CheckpointError:
+            continue
+        if extra.get("config_hash") == run.config.hash():
+            rows[cfg.label] = TrainResult.from_summary(cfg_, params, extra["summary"])
+    return rows
+
+
+def _table1_main_row(run: _Run, configs):
+    """Table 1's row of the main LSTM from the train stage's budget prefix, or ``None`` (no reuse, or a
+    cached train stage from before the prefix was saved: then Table 1 trains that row itself)."""
+    from ...learn._checkpoint import load_checkpoint
+    from ...learn._train import TrainResult
+
+    c = run.config
+    path = run.cache_dir / _TABLE1_MAIN_ROW
+    if not _table1_reuses_main(c, _dataset(run).n_samples) or not path.exists():
+        return None
+    cfg = next(cfg for cfg in configs if cfg.label == c.lstm)
+    cfg, params, extra = load_checkpoint(path, cfg)
+    return TrainResult.from_summary(cfg, params, extra)
 
 
 @functools.lru_cache(maxsize=8)
@@ -122,7 +236,12 @@ def _stage_sim_study(run: _Run) -> dict:
     """Hybrid vs CC on the 25 arms; a failure of the study fails the stage (and the run), loudly."""
     from .._sim_study import run_sim_study
 
-    res = run_sim_study(quick=run.config.quick, seed=run.config.seed, out_dir=run.fig_dir, progress=True)
+    from .._sim_study import SimStudyConfig
+
+    c = run.config
+    cfg = SimStudyConfig.quick() if c.quick else SimStudyConfig(diagnostics=c.sim_diagnostics)
+    res = run_sim_study(seed=c.seed, out_dir=run.fig_dir, progress=True, config=cfg)
+    res["config"]["quick"] = bool(c.quick)
     res = json.loads(json.dumps(res, default=_json_default))
     return {"available": True, **res}
 
@@ -179,3 +298,7 @@ def _stage_adapt(run: _Run) -> dict:
     res = run_adapt_study(study, cfg, params, parts=("eval",))
     res["figure"] = str(plot_w_trace(res, run.fig_dir / "adapt_w.png"))
     return {"available": True, **res}
+
+
+#: The stages the side lane may run (``_lanes.LANE_STAGES``).
+_STAGE_FNS_LANE = {"sim_study": _stage_sim_study, "fig5b": _stage_fig5b}

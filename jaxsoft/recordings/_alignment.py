@@ -38,8 +38,10 @@ def alignment_check(rows: Sequence[tuple[np.ndarray, np.ndarray]], lags: int = D
     Args:
         rows: one ``(positions (n, d), actions (n, m))`` pair of consecutive rows per valid stretch, a row's
             position beside its own row's command, as logged.
-        lags, horizon: the regression's lags fitted one by one and its tail horizon (the FIR's defaults).
+        lags: the regression's lags fitted one by one (the FIR's default).
+        horizon: the regression's tail horizon in periods (the FIR's default: ``8 lags``).
         factor: how far above the floor a reduction must stand.
+
     Returns:
         ``verdict`` (``"after"``, ``"before"`` or ``"inconclusive"``), ``method``, the relative reductions
         ``drss_lead2``, ``drss_lead1``, ``drss_lag0``, ``drss_lag1`` (of the residual sum of squares when the

@@ -147,6 +147,7 @@ def fir_shares(segments: Segments, lags: int = DEFAULT_LAGS, horizon: int | None
         lags: ``K``; the last of the ``K + 1`` bins holds every lag ``>= K``.
         horizon: the oldest lag + 1 in the tail (default ``8 K``; unused with ``tail="none"``).
         tail: ``"dyadic"``, ``"flat"`` or ``"none"`` (module docstring).
+
     Returns:
         ``shares`` (``K + 1``), ``gain_norms`` (per fraction of the side), ``share_lag0``,
         ``share_lags_0_3``, ``share_beyond`` (the last bin), ``half_lag``, ``lags``, ``horizon``, ``tail``,
@@ -312,7 +313,9 @@ def fingerprint(segments: Segments, *, lags: int = DEFAULT_LAGS, horizon: int | 
 
     Args:
         segments: ``[(actions (T, m), positions (T + 1, d)), ...]`` (one dataset: a list of one).
-        lags, horizon, tail: the FIR's ``K``, tail horizon (periods) and tail (:func:`fir_shares`).
+        lags: the FIR's ``K`` (:func:`fir_shares`).
+        horizon: the FIR's tail horizon (periods).
+        tail: the FIR's tail (:func:`fir_shares`).
         holdout: the held-out fraction at the end of each segment (cubic map and ARX).
         arx_orders: ``(na, nb)``.
         period_s: the control period (only recorded, and used to give the half lag in s).

@@ -127,8 +127,10 @@ def import_recording(path: str | os.PathLike, spec: ImportSpec) -> ImportResult:
     Args:
         path: a ``.csv`` file with a header, or an ``.npz`` file of named arrays.
         spec: the columns, units, range, period, alignment and thresholds.
+
     Returns:
         the :class:`ImportResult`; nothing is written (:func:`write_import` writes it).
+
     Raises:
         DatasetError: a missing column or array, a non-numeric cell, a missing time or action value, time
             going backwards, an action outside its stated range, a period the data cannot support, no

@@ -23,6 +23,7 @@ def plot_fir_shares(fingerprints: dict | Sequence[dict], path: str | os.PathLike
         path: the PNG to write (atomically; folders are created).
         labels: one legend label per fingerprint.
         title: the figure's title (default: the lag-0, 0-3 and last-bin shares of the first).
+
     Returns:
         ``Path(path)``.
     """

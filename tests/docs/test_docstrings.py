@@ -34,7 +34,6 @@ SINGULAR_EXAMPLE = re.compile(r"^[ \t]*Example:[ \t]*$", re.MULTILINE)
 
 #: Docstrings still being rewritten by the change that owns ``jaxsoft/recordings``: their headings (or their
 #: ``a, b:`` parameter lines) are not parsed yet. Not strict, so fixing one reports XPASS, not a failure.
-PENDING_SECTIONS = {"alignment_check", "fingerprint", "fir_shares", "import_recording", "plot_fir_shares"}
 
 
 def _exported_names() -> list[str]:
@@ -102,11 +101,7 @@ def test_every_public_name_has_a_docstring(package, name):
     assert docstring is not None and docstring.value.strip(), f"jaxsoft.{name} has no docstring{hint}"
 
 
-@pytest.mark.parametrize(
-    "name",
-    [pytest.param(n, marks=pytest.mark.xfail(reason="recordings docstrings pending", strict=False))
-     if n in PENDING_SECTIONS else n for n in NAMES],
-)
+@pytest.mark.parametrize("name", NAMES)
 def test_every_section_heading_is_parsed(package, name):
     obj = _target(package, name)
     if obj.docstring is None:

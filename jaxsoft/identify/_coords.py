@@ -110,9 +110,11 @@ def to_fit(params: FourChamberParams, obs: ObservationMap) -> dict:
 
 
 def from_fit(z: dict, base: FourChamberParams) -> tuple[FourChamberParams, ObservationMap]:
-    """The robot (``base`` with the fitted fields replaced) and the observation map at fit coordinates ``z``."""
+    """The robot (``base`` with the fitted fields replaced) and the observation map at fit coordinates ``z``
+    (an entry of the map that ``z`` lacks is the identity's: offset 0, rotation 0, scale 1)."""
     fields = {FIT_COORDS[n][0]: natural_value(n, v) for n, v in z.items() if n not in OBSERVATION_NAMES}
-    obs = ObservationMap(**{n: natural_value(n, z[n]) for n in OBSERVATION_NAMES})
+    fixed = {"offset_mm": jnp.zeros(2), "rotation_rad": jnp.zeros(()), "scale": jnp.ones(())}  # when not fitted
+    obs = ObservationMap(**{n: natural_value(n, z[n]) if n in z else fixed[n] for n in OBSERVATION_NAMES})
     return base._replace(**fields), obs
 
 

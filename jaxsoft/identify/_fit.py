@@ -55,6 +55,9 @@ class FitConfig:
         rtol: relative tolerance of the solver (on the parameters and the loss).
         flat_rtol: a singular value of the Jacobian below ``flat_rtol`` times the largest is a flat direction.
         flat_loading: a coordinate whose squared loading on the flat directions exceeds this is not identifiable.
+        fit_scale: fit the observation map's scale too. Off by default: positions in mm are mm, and with the
+            body length held fixed the scale is nearly degenerate with the gains over the stiffness (the tip
+            moves ``scale L gain p / k``), which only the stiffening's curvature tells apart.
         k_step: horizon of the k-step prediction error (periods).
     """
 
@@ -67,11 +70,12 @@ class FitConfig:
     flat_rtol: float = 1e-3
     flat_loading: float = 0.1
     k_step: int = 5
+    fit_scale: bool = False
 
 
 #: The full fit (``jaxsoft identify``) and the quick one (``--quick``, tests).
 FULL = FitConfig()
-QUICK = FitConfig(windows=16, window=15, warmup=20, max_steps=15)
+QUICK = FitConfig(windows=16, window=15, warmup=20, max_steps=20)
 
 
 def fit_names(model: str) -> tuple[str, ...]:
@@ -185,9 +189,10 @@ class FitResult:
     converged: bool
 
 
-def initial_guess(plant, base, actions, positions, n_train, simulate_fn) -> ObservationMap:
+def initial_guess(plant, base, actions, positions, n_train, simulate_fn, fit_scale: bool = False) -> ObservationMap:
     """The observation map that best maps the base robot's free run onto the fitted part of the data (a
-    least-squares similarity transform, Umeyama's; reflections are not allowed)."""
+    least-squares similarity transform, Umeyama's, with the scale held at 1 unless ``fit_scale``; reflections
+    are not allowed)."""
     x = np.asarray(simulate_fn(base, jnp.asarray(actions[:n_train], jnp.float32)), np.float64)
     y = positions[1:n_train + 1]
     mx, my = x.mean(0), y.mean(0)
@@ -197,7 +202,7 @@ def initial_guess(plant, base, actions, positions, n_train, simulate_fn) -> Obse
     rot = u @ np.diag([1.0, d]) @ vt
     var = float(np.mean(np.sum(xc ** 2, axis=1)))
     scale = float((s[0] + d * s[1]) / var) if var > 1e-12 else 1.0
-    scale = scale if scale > 0 else 1.0
+    scale = scale if (scale > 0 and fit_scale) else 1.0
     angle = float(np.arctan2(rot[1, 0], rot[0, 0]))
     offset = my - scale * mx @ rot.T
     f32 = lambda v: jnp.asarray(v, jnp.float32)
@@ -214,8 +219,8 @@ def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, mo
     n_train = round(actions.shape[0] * (1.0 - config.holdout))
     sim = jax.jit(lambda p, a: simulate(plant, p, a))
     log(f"initial observation map from the base robot's free run on {n_train} fitted periods")
-    obs0 = initial_guess(plant, base, actions, positions, n_train, sim)
-    names = fit_names(model)
+    obs0 = initial_guess(plant, base, actions, positions, n_train, sim, config.fit_scale)
+    names = tuple(n for n in fit_names(model) if n != "scale" or config.fit_scale)
     z0 = {n: v for n, v in to_fit(base, obs0).items() if n in names}
     starts = window_starts(n_train, config)
     acts, targets = shooting_windows(actions, positions, starts, config.warmup, config.window)
@@ -248,7 +253,8 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
     """Flat directions and per-coordinate uncertainty at the optimum (module docstring).
 
     Returns:
-        ``sigma_mm`` (residual std per coordinate of a position), ``singular_values`` (relative to the
+        ``sigma_mm`` (residual std per coordinate of a position), ``covariance_z`` (the restricted
+        Gauss-Newton covariance of the fit coordinates, in ``labels`` order), ``singular_values`` (relative to the
         largest), ``flat_directions`` (each: relative singular value and the coordinates loading on it), and
         ``coordinates``: per label the fit coordinate ``z``, its std ``sd_z`` (null where not identifiable),
         the flat loading, and ``identifiable``.
@@ -283,6 +289,7 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
         directions.append({"relative_singular_value": float(rel[i]),
                            "loadings": {fit.labels[j]: float(vt[i, j]) for j in top if abs(vt[i, j]) > 0.1}})
     return {"sigma_mm": float(np.sqrt(sigma2)), "n_residuals": int(n), "n_coordinates": int(m),
+            "covariance_z": cov.tolist(), "labels": list(fit.labels),
             "singular_values": rel.tolist(), "flat_rtol": float(flat_rtol), "flat_directions": directions,
             "coordinates": coords}
 
@@ -310,3 +317,24 @@ def parameter_table(fit: FitResult, unc: dict) -> dict:
                         "relative_sd": sd if coord in ("log", "log_relaxing") else None, "coordinate": coord,
                         "identifiable": c["identifiable"], "reason": c["reason"]}
     return table
+
+
+def static_gains(unc: dict) -> dict:
+    """The quasi-static bend per bar of each chamber, ``chamber_gain[i] / bend_stiffness`` (rad / bar): what a
+    slow response informs even where gains and stiffness are only known together. Per chamber ``value``,
+    ``relative_sd`` (from the covariance of the two log-coordinates; null where either is not identifiable)."""
+    labels = unc["labels"]
+    if "bend_stiffness" not in labels:
+        return {}
+    cov = np.asarray(unc["covariance_z"])
+    coords = unc["coordinates"]
+    k = labels.index("bend_stiffness")
+    out = {}
+    for i in range(4):
+        g = labels.index(f"chamber_gain[{i}]")
+        z = coords[labels[g]]["z"] - coords["bend_stiffness"]["z"]
+        ok = coords[labels[g]]["sd_z"] is not None and coords["bend_stiffness"]["sd_z"] is not None
+        var = cov[g, g] + cov[k, k] - 2 * cov[g, k]
+        out[f"chamber_gain[{i}]/bend_stiffness"] = {"value": float(np.exp(z)), "z": float(z),
+                                                    "relative_sd": float(np.sqrt(max(var, 0.0))) if ok else None}
+    return out

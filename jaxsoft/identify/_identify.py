@@ -26,7 +26,7 @@ import numpy as np
 from ..plants._pneumatic import FourChamberParams
 from ..recordings._fingerprint import arx_errors_pct, cubic_residual_pct, fingerprint
 from ._coords import MEMORY_NAMES, ObservationMap
-from ._fit import FULL, QUICK, FitConfig, check_data, fit_plant, parameter_table, uncertainty
+from ._fit import FULL, QUICK, FitConfig, check_data, fit_plant, parameter_table, static_gains, uncertainty
 from ._lstm_forward import QUICK_FORWARD, ForwardConfig, fit_forward_lstm
 
 
@@ -41,7 +41,8 @@ class IdentifyResult:
         parameters: per fitted scalar ``value``, ``sd`` (null where not identifiable), ``relative_sd``,
             ``identifiable``, ``reason`` (``_fit.parameter_table``).
         non_identifiable: labels of the scalars the data cannot inform (not results).
-        fit: solver steps, convergence, residual std ``sigma_mm``, flat directions, singular values, sizes.
+        fit: solver steps, convergence, residual std ``sigma_mm``, flat directions, singular values, the
+            covariance of the fit coordinates (``labels``, ``covariance_z``), the ``static_gains``, sizes.
         prediction: held-out ``free_run_pct`` and ``k_step_pct`` per model (module docstring).
         fingerprints: the data's and the twin's fingerprint (``jaxsoft.fingerprint``).
         heldout: ``t`` (period index), measured ``positions``, ``twin`` and ``lstm`` predictions over the
@@ -168,6 +169,7 @@ def identify(positions, actions, *, period_s: float, model: str = "memory", quic
                 "sigma_mm": unc["sigma_mm"], "n_residuals": unc["n_residuals"], "n_coordinates": unc["n_coordinates"],
                 "singular_values": unc["singular_values"], "flat_rtol": unc["flat_rtol"],
                 "flat_directions": unc["flat_directions"], "config": dataclasses.asdict(config),
+                "labels": unc["labels"], "covariance_z": unc["covariance_z"], "static_gains": static_gains(unc),
                 "n_samples": int(T), "n_fitted": int(n_train), "n_held_out": int(T - n_train), "side": side,
                 "memory_names": [n for n in MEMORY_NAMES if any(k.startswith(n) for k in table)]}
     return IdentifyResult(params=fit.params, observation_map=fit.observation_map, model=model,

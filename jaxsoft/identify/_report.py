@@ -77,6 +77,11 @@ def report_markdown(result: IdentifyResult, data_name: str) -> str:
     for label, row in result.parameters.items():
         if row["identifiable"]:
             lines.append(f"| {label} | {_fmt(row['value'])} | {_fmt(row['sd'])} | yes |")
+    if f.get("static_gains"):
+        lines += ["", "Quasi-static bend per bar (rad / bar), gain over stiffness (what a slow response informs):", ""]
+        for label, row in f["static_gains"].items():
+            rel = "-" if row["relative_sd"] is None else f"{100 * row['relative_sd']:.1f} %"
+            lines.append(f"- {label}: {row['value']:.4g} (relative sd {rel})")
     lines += ["", "## Not identifiable from these data (not results)", ""]
     if result.non_identifiable:
         for label in result.non_identifiable:

@@ -102,7 +102,7 @@ def test_a_failed_side_task_is_reported_and_left_to_the_main_process(tmp_path):
     lane.process = Done()
     out = tmp_path / "out"
     cfg = dataclasses.replace(SHARED)
-    _lane_main(str(out), cfg, ("no_such_stage", "table4_missing"), str(lane.status_dir), None, False)
+    _lane_main(str(out), cfg, ("no_such_stage", "table4_missing"), str(lane.status_dir), None, False, pin=False)
     st = json.loads((lane.status_dir / "no_such_stage.json").read_text())
     assert st["ok"] is False and "no_such_stage" in st["error"]
     assert (lane.status_dir / "table4_missing.json").is_file()  # the second task still ran (and failed)

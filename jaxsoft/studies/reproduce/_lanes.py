@@ -179,11 +179,13 @@ def _write_status(status_dir: str, task: str, ok: bool, error: str | None = None
     atomic_write_text(p, json.dumps({"task": task, "ok": ok, "error": error, "wall_s": wall_s}))
 
 
-def _lane_main(out: str, config: ReproduceConfig, tasks, status_dir: str, cache: str | None, force: bool) -> None:
-    """The side process: pin to one core, then run ``tasks`` in order, each result into the stage cache."""
+def _lane_main(out: str, config: ReproduceConfig, tasks, status_dir: str, cache: str | None, force: bool,
+               pin: bool = True) -> None:
+    """The side process: pin to one core (``pin``), then run ``tasks`` in order, each result into the stage
+    cache and its status into ``status_dir``."""
     try:
         cpus = sorted(os.sched_getaffinity(0))
-        if len(cpus) > 1:
+        if pin and len(cpus) > 1:
             os.sched_setaffinity(0, {cpus[-1]})
     except (AttributeError, OSError):
         pass

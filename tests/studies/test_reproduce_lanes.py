@@ -132,3 +132,19 @@ def test_a_row_saved_for_another_configuration_is_ignored(tmp_path):
     row = _saved_table1_rows(run, [cfg])[cfg.label]
     assert row.train_config.split == (0.7, 0.1, 0.2) and row.epochs_run == 2
     np.testing.assert_array_equal(jax.tree_util.tree_leaves(row.params)[0], jax.tree_util.tree_leaves(params)[0])
+
+
+def test_the_main_lane_takes_one_core_and_gives_it_back(monkeypatch):
+    import os
+
+    from jaxsoft.studies.reproduce._lanes import main_lane
+
+    before = os.sched_getaffinity(0)
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    with main_lane():
+        inside = os.sched_getaffinity(0)
+        # this test process's backend is already up, so the flag would be read too late: none set
+        assert "XLA_FLAGS" not in os.environ
+    assert os.sched_getaffinity(0) == before
+    if len(before) >= 2:
+        assert inside == {min(before)}

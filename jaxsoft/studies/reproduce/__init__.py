@@ -157,8 +157,9 @@ def reproduce(
         names = [n for n in STAGES if main_model or n not in MAIN_MODEL_ONLY_STAGES]
         lane = _start_lane(run, stages, force, log) if main_model and jobs >= 2 else None
         try:
-            by_model[model] = _run_stages(run, names, stages, force, log, timing,
-                                          "" if main_model else f"{model}/")
+            with _main_lane(lane is not None):
+                by_model[model] = _run_stages(run, names, stages, force, log, timing,
+                                              "" if main_model else f"{model}/")
         finally:
             if lane is not None:
                 lane.close()
@@ -216,6 +217,14 @@ def _start_lane(run: _Run, requested, force: bool, log):
     lane = SideLane(run.out, run.config, plan, log, force)
     run.objects["lane"] = lane
     return lane
+
+
+def _main_lane(on: bool):
+    import contextlib
+
+    from ._lanes import main_lane
+
+    return main_lane() if on else contextlib.nullcontext()
 
 
 def _lane_order(names, lane) -> list:

@@ -1,9 +1,9 @@
 """A second lane for ``jaxsoft reproduce``: independent work in a spawned process beside the main one.
 
 On a 2-core CPU one training process gains little from the second core (the 4-10-128 LSTM: 16.5 s per
-epoch on one core, 13.9 s on two), so the command runs two lanes: the main process (data, the LSTM, Tables
-2-4 and its share of Table 1) and one side process, pinned to one core and single-threaded, that takes the
-stages which need neither the dataset nor the LSTM (the simulation study, Fig. 5B) and a share of Table 1's
+epoch on one core, 13.9 s on two), so the command runs two lanes, each pinned to its own core and
+single-threaded: the main process (data, the LSTM, Tables 2-4 and its share of Table 1; :func:`main_lane`)
+and one side process that takes the stages which need neither the dataset nor the LSTM (the simulation study, Fig. 5B) and a share of Table 1's
 configurations. Which lane does what is a fixed function of the configuration (:func:`plan_lanes`), never of
 timing, so a run's figures do not depend on which process finished first. Each task writes what it computed
 to the stage cache (a stage's JSON, a Table 1 row's checkpoint) and the main process reads it from there:
@@ -14,6 +14,7 @@ itself (and says so).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing
@@ -40,8 +41,10 @@ _MAIN_EPOCHS_EST = 20  # the main LSTM to early stopping (patience 5): 19 epochs
 
 def _epoch_s(cfg, n_samples: int) -> float:
     """Estimated seconds per training epoch of ``cfg`` on ``n_samples`` samples (one core)."""
-    units = cfg.layers * cfg.window * cfg.hidden * 2 * cfg.hidden  # the products of one window
-    return _EPOCH_S_4_10_128 * units / (4 * 10 * 128 * 256) * n_samples / 20000
+    # Linear in the hidden size, not quadratic: at these sizes an epoch is bound by the number of small
+    # products, not their FLOPs (4-10-64 takes about half the 4-10-128's time, not a quarter).
+    units = cfg.layers * cfg.window * cfg.hidden
+    return _EPOCH_S_4_10_128 * units / (4 * 10 * 128) * n_samples / 20000
 
 
 def table1_task(labels) -> str:
@@ -99,6 +102,42 @@ def plan_lanes(config: ReproduceConfig, stages) -> LanePlan:
     return LanePlan(side=tuple(side))
 
 
+@contextlib.contextmanager
+def main_lane():
+    """The main process's side of a two-lane run: on the first core it may use (the side process takes the
+    last), and single-threaded when its JAX backend starts inside (it reads ``XLA_FLAGS`` then), so that
+    the two lanes do not share a core. Restores the affinity and the environment afterwards."""
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = []
+    if len(cpus) < 2:
+        yield
+        return
+    env_flags = os.environ.get("XLA_FLAGS")
+    try:
+        from jax._src import xla_bridge
+
+        started = xla_bridge.backends_are_initialized()
+    except (ImportError, AttributeError):
+        started = True
+    if not started:
+        os.environ["XLA_FLAGS"] = ((env_flags + " ") if env_flags else "") + _SINGLE_THREAD
+    os.sched_setaffinity(0, {cpus[0]})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, set(cpus))
+        if not started:
+            if env_flags is None:
+                os.environ.pop("XLA_FLAGS", None)
+            else:
+                os.environ["XLA_FLAGS"] = env_flags
+
+
+_SINGLE_THREAD = "--xla_cpu_multi_thread_eigen=false"
+
+
 class SideLane:
     """The side lane's process and the main process's view of it: which tasks it finished or gave up."""
 
@@ -111,7 +150,7 @@ class SideLane:
         cache = _compilation_cache_dir()
         env_flags = os.environ.get("XLA_FLAGS")
         # The side process runs XLA single-threaded (set before it imports JAX: spawn passes the environment).
-        os.environ["XLA_FLAGS"] = ((env_flags + " ") if env_flags else "") + "--xla_cpu_multi_thread_eigen=false"
+        os.environ["XLA_FLAGS"] = ((env_flags + " ") if env_flags else "") + _SINGLE_THREAD
         try:
             self.process = ctx.Process(target=_lane_main, name="jaxsoft-reproduce-lane", daemon=True,
                                        args=(str(out), config, plan.side, str(self.status_dir), cache, force))

@@ -23,7 +23,7 @@ choices where they do not):
 
 All closed loops (tuning and test, every controller) go through one compiled function: a *study
 controller* that evaluates the CC law and the hybrid every tick and applies the one its run selects
-(``use_cc``), vmapped over runs in fixed-size chunks by ``jaxsoft.loop._closed_loop.closed_loop_batch``. This
+(``use_cc``), vmapped over runs in fixed-size chunks by the run engine (``jaxsoft.loop._engine.run_grid``). This
 costs one LSTM evaluation per CC run but compiles the 4-link plant inside a closed loop only once.
 """
 
@@ -40,7 +40,7 @@ import numpy as np
 
 from ..plants._arm import ARM_WORKSPACE_RAD, SoftArm, arm_params
 from ..controllers._cc import CCController, CCModel, CCParams, IdentifyConfig, cc_model_from_arm, cc_params, identify_cc
-from ..loop._closed_loop import closed_loop_batch
+from ..loop._engine import run_grid
 from ..controllers._factory import make_hybrid
 from ..controllers._hybrid import HybridController, HybridParams, hybrid_params
 from ..controllers._kinematics import KinematicsController
@@ -184,8 +184,8 @@ def _index(tree, idx):
 
 
 class _Runner:
-    """Closed-loop runs of the study controller on arms; rows padded to a multiple of ``chunk`` so every
-    call has the same shapes (one compilation)."""
+    """Closed-loop runs of the study controller on arms through the run engine (:func:`jaxsoft.run_grid`),
+    every call padded to ``chunk`` runs so that all share one compilation."""
 
     def __init__(self, plant, controller, hybrid_params: HybridParams, chunk: int):
         self.plant, self.controller, self.chunk = plant, controller, int(chunk)
@@ -194,17 +194,11 @@ class _Runner:
         self.ctrl_axes = StudyParams(cc=0, hybrid=hyb_axes, use_cc=0)
 
     def __call__(self, arms, cc: CCParams, use_cc, w, targets, keys):
-        n = targets.shape[0]
-        m = int(np.ceil(n / self.chunk)) * self.chunk
-        idx = np.minimum(np.arange(m), n - 1)
-        hp = hybrid_params(self.hybrid_params.offline, self.hybrid_params.online,
-                           np.asarray(w, np.float32)[idx], self.hybrid_params.switch_step)
-        params = StudyParams(cc=_index(cc, idx), hybrid=hp, use_cc=jnp.asarray(np.asarray(use_cc, bool)[idx]))
-        res = closed_loop_batch(
-            self.plant, self.controller, _index(arms, idx), params, np.asarray(targets, np.float32)[idx],
-            np.asarray(keys)[idx], ctrl_axes=self.ctrl_axes, chunk=self.chunk,
-        )
-        return jax.tree_util.tree_map(lambda x: x[:n], res)
+        hp = hybrid_params(self.hybrid_params.offline, self.hybrid_params.online, np.asarray(w, np.float32),
+                           self.hybrid_params.switch_step)
+        params = StudyParams(cc=cc, hybrid=hp, use_cc=jnp.asarray(np.asarray(use_cc, bool)))
+        return run_grid(self.plant, self.controller, arms, params, np.asarray(targets, np.float32),
+                        np.asarray(keys), ctrl_axes=self.ctrl_axes, chunk=self.chunk, pad=True)
 
 
 def _summary(errors) -> dict:

@@ -109,7 +109,9 @@ def _stage_table1(run: _Run) -> dict:
     train_here([cfg for cfg in configs if cfg.label not in rows and cfg.label not in lane_labels])
     for task in lane_tasks:
         labels = task.removeprefix("table1:").split("+")
-        if all(label in rows for label in labels):
+        if all(label in rows for label in labels):  # saved before this stage began
+            if lane.task_wall_s(task):
+                groups.append({"configs": labels, "wall_s": lane.task_wall_s(task), "lane": "side"})
             continue
         ok = lane.wait(task)
         todo = [cfg for cfg in configs if cfg.label in labels]

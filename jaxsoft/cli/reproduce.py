@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=None,
                         help="processes: 2 runs the simulation study, Fig. 5B and a share of Table 1 in a second "
                              "process beside the main one (default: 2 where this process may use two cores or "
-                             "more, else 1)")
+                             "more, else 1; --quick: 1, so its figures are those of one process bit for bit)")
     parser.add_argument("--no-xla-cache", action="store_true",
                         help="do not use the persistent XLA compilation cache ($JAXSOFT_XLA_CACHE, else one already "
                              "set by JAX_COMPILATION_CACHE_DIR, else ~/.cache/jaxsoft/xla)")
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     stages = select_stages(args.stages, args.beyond)
     config = dataclasses.replace(config, plant_models=parse_plant_models(args.plant_models),
                                  sim_diagnostics=bool(args.beyond and not args.quick))
-    jobs = default_jobs() if args.jobs is None else args.jobs
+    jobs = (1 if args.quick else default_jobs()) if args.jobs is None else args.jobs
     if jobs not in (1, 2):
         raise CLIError(f"--jobs must be 1 or 2, got {args.jobs}")
     check_output(args.out, folder=True)

@@ -68,6 +68,7 @@ def test_vmapped_group_matches_separate_training(trained, run):
         train_lstm_group([TINY, dataclasses.replace(TINY, hidden=8)], positions, actions, TC, progress=False)
 
 
+@pytest.mark.slow
 def test_budget_prefix_equals_a_shorter_training(run):
     """``prefixes[b]`` of a long training is, bit for bit, the training with ``max_epochs=b``: at a budget
     before early stopping (b = 2) and at one after every model stopped (b = max_epochs)."""

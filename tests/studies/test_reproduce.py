@@ -165,6 +165,9 @@ def test_user_errors(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "table9"]) == 2
     assert "table9" in capsys.readouterr().err
     assert main(["reproduce", "--out", str(tmp_path), "--max-epochs", "0"]) == 2
+    capsys.readouterr()
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--jobs", "3"]) == 2
+    assert "--jobs must be 1 or 2" in capsys.readouterr().err
 
 
 @pytest.mark.slow

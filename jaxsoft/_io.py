@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "check_writable", "read_npz"]
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "check_writable", "json_default", "read_npz"]
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None], *, fsync: bool = True) -> Path:
@@ -104,3 +104,15 @@ def read_npz(path: str | os.PathLike, what: str = ".npz file") -> dict:
             return {name: npz[name] for name in npz.files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
         raise DatasetError(f"{where}: not a readable .npz {what} ({exc})") from exc
+
+
+def json_default(x):
+    """``json.dumps(..., default=json_default)``: numpy scalars and arrays as plain numbers and lists; any
+    other type raises ``TypeError`` naming it."""
+    import numpy as np
+
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")

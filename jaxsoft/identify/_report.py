@@ -7,9 +7,8 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
-
 from .._io import atomic_write_text
+from .._io import json_default as _json_default
 from ..plants._robot_file import save_robot
 from ._identify import IdentifyResult
 
@@ -136,9 +135,3 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, *, data_path: 
     return {f: str(out / f) for f in OUTPUT_FILES}
 
 
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    raise TypeError(f"not JSON: {type(v).__name__}")

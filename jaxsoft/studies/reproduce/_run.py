@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..._io import atomic_write, atomic_write_text
+from ..._io import json_default as _json_default
 from ._config import ReproduceConfig
 
 
@@ -60,14 +61,6 @@ class _Run:
     def load_arrays(self, name: str) -> dict:
         with np.load(self.cache_dir / f"{name}.npz", allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(f"not JSON serialisable: {type(x)}")
 
 
 def _ms(stats: dict) -> dict:

@@ -68,6 +68,9 @@ from .plants import ArmParams as ArmParams
 from .plants import ArmState as ArmState
 from .plants import FourChamberParams as FourChamberParams
 from .plants import FourChamberRobot as FourChamberRobot
+from .plants import ChamberLayout as ChamberLayout
+from .plants import PAPER_LAYOUT as PAPER_LAYOUT
+from .plants import PneumaticRobot as PneumaticRobot
 from .plants import PlantEntry as PlantEntry
 from .plants import PopulationSpec as PopulationSpec
 from .plants import PlantState as PlantState
@@ -80,6 +83,7 @@ from .plants import chamber_commands as chamber_commands
 from .plants import index_params as index_params
 from .plants import memory_figures as memory_figures
 from .plants import named_robot as named_robot
+from .plants import nominal_robot as nominal_robot
 from .plants import named_robots as named_robots
 from .plants import plant_entry as plant_entry
 from .plants import plant_names as plant_names

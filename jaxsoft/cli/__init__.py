@@ -19,6 +19,7 @@ _early_signals.install_if_command()
 import argparse
 import importlib
 import importlib.util
+import os
 import signal
 import sys
 from importlib.metadata import entry_points
@@ -47,6 +48,22 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 class CLIError(Exception):
     """A user error on the command line (bad flag value, missing file); printed without a traceback."""
+
+
+def plant_argument(value: str) -> str:
+    """``--plant``: a registered plant name, or a robot file (a path ending in ``.json``, kept as an absolute
+    path so that a resumed run finds it from any folder)."""
+    from ..plants._registry import plant_names
+
+    if value.lower().endswith(".json"):
+        if not os.path.isfile(value):
+            raise argparse.ArgumentTypeError(f"robot file {value} does not exist (give jaxsoft identify's "
+                                             "twin.json or a registered plant name)")
+        return os.path.abspath(value)
+    if value not in plant_names():
+        raise argparse.ArgumentTypeError(f"unknown plant {value!r}; known plants: {', '.join(plant_names())}, "
+                                         "or a robot file (a path ending in .json)")
+    return value
 
 
 def check_output(path, flag: str = "--out", *, folder: bool = False) -> None:

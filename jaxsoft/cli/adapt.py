@@ -16,7 +16,7 @@ import json
 import os
 import sys
 
-from . import CLIError, check_output
+from . import CLIError, check_output, plant_argument
 
 HELP = "adaptive hybrid weight, gradients w.r.t. w, LSTM fine-tuned through the plant population"
 DEFAULT_CHECKPOINT = os.path.join("results", "cache", "lstm.msgpack")
@@ -28,7 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--quick", action="store_true",
                         help="small sizes (2 named robots, 4 variants, 60 targets, 1 trial, w grid 0:1:5)")
-    parser.add_argument("--plant", choices=plant_names(), default="four_chamber")
+    parser.add_argument("--plant", type=plant_argument, default="four_chamber", metavar="NAME|ROBOT.json",
+                        help=f"registered plant ({', '.join(plant_names())}; default four_chamber) or a robot file "
+                             "(jaxsoft identify's twin.json): its own plant and working space, the robot and "
+                             "--variants around it")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--checkpoint", default=None, help=f"LSTM checkpoint (default {DEFAULT_CHECKPOINT})")
     src.add_argument("--random-init", default=None, metavar="L-W-H", help="untrained LSTM (tests only)")

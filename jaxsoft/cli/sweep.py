@@ -15,7 +15,7 @@ import argparse
 import json
 import os
 
-from . import CLIError, check_output
+from . import CLIError, check_output, plant_argument
 
 #: The four-chamber LSTM checkpoint ``jaxsoft reproduce`` writes (default ``--out results``).
 DEFAULT_CHECKPOINT = os.path.join("results", "cache", "lstm.msgpack")
@@ -25,8 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="results folder (created; an existing one is resumed)")
     from ..plants._registry import plant_names
 
-    parser.add_argument("--plant", choices=plant_names(), default="four_chamber",
-                        help="registered plant (default four_chamber)")
+    parser.add_argument("--plant", type=plant_argument, default="four_chamber", metavar="NAME|ROBOT.json",
+                        help=f"registered plant ({', '.join(plant_names())}; default four_chamber) or a robot file "
+                             "(jaxsoft identify's twin.json): its own plant and working space, the robot and "
+                             "--variants around it")
     from ..studies.sweep._config import sweep_controllers
 
     parser.add_argument("--controller", choices=sweep_controllers(), default="hybrid",

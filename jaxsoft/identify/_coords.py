@@ -67,6 +67,12 @@ class ObservationMap(NamedTuple):
         rot = jnp.stack([jnp.stack([c, -s]), jnp.stack([s, c])])
         return self.offset_mm + self.scale * x @ rot.T
 
+    def invert(self, y) -> np.ndarray:
+        """Positions ``(..., 2)`` of the recording's frame (mm) in the plant's frame (mm), float64."""
+        c, s = np.cos(float(self.rotation_rad)), np.sin(float(self.rotation_rad))
+        rot = np.array([[c, -s], [s, c]])
+        return ((np.asarray(y, np.float64) - np.asarray(self.offset_mm, np.float64)) @ rot) / float(self.scale)
+
     def to_json(self) -> dict:
         """``{"offset_mm": [x, y], "rotation_rad": r, "scale": s}`` (Python floats)."""
         return {"offset_mm": np.asarray(self.offset_mm, float).tolist(),

@@ -34,12 +34,18 @@ import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
 from .._errors import ConfigError, DatasetError
-from ..plants._pneumatic import MODELS, FourChamberParams, FourChamberRobot
+from ..plants._pneumatic import MODELS, PAPER_LAYOUT, ChamberLayout, FourChamberParams, FourChamberRobot
 from ..plants._robots import _params
 from ._coords import FIT_COORDS, MEMORY_NAMES, ObservationMap, flat_names, from_fit, reported_value, to_fit
 
-ACT_DIM = 2
-"""Actions the four-chamber plant takes (one per opposite pair of chambers)."""
+
+
+def default_layout(n_actions: int) -> ChamberLayout:
+    """The chamber layout ``identify`` assumes for data of ``n_actions`` actuators when none is given: the
+    paper's four chambers (one action per opposite pair) for 2, else ``n_actions`` chambers evenly spaced, one
+    action each (a three-chamber arm at 0, 120 and 240 degrees). The observation map's rotation absorbs where
+    chamber 0 points in the recording's frame."""
+    return PAPER_LAYOUT if n_actions == 2 else ChamberLayout.evenly(int(n_actions), "each")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,12 +93,13 @@ def fit_names(model: str) -> tuple[str, ...]:
                  if n not in MEMORY_NAMES and n not in ("chamber_volume_ml", "valve_conductance"))
 
 
-def check_data(positions, actions, period_s: float, model: str, config: FitConfig) -> tuple[np.ndarray, np.ndarray]:
+def check_data(positions, actions, period_s: float, model: str, config: FitConfig,
+               layout: ChamberLayout | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Checked float64 copies of the data; raise a specific error for what the fit cannot take.
 
     Raises:
         DatasetError: shapes, non-finite values, actions outside [-1, 1], too few samples, or a number of
-            actuators the four-chamber plant cannot take.
+            actuators other than the chamber layout's actions.
         ConfigError: a bad period, model or configuration.
     """
     if model not in MODELS:
@@ -105,11 +112,10 @@ def check_data(positions, actions, period_s: float, model: str, config: FitConfi
     p = np.asarray(positions, np.float64)
     if a.ndim != 2 or p.ndim != 2 or p.shape[0] != a.shape[0] + 1:
         raise DatasetError(f"need actions (T, m) and positions (T + 1, d), got {a.shape} and {p.shape}")
-    if a.shape[1] != ACT_DIM:
+    if layout is not None and a.shape[1] != layout.n_actions:
         raise DatasetError(
-            f"the data has {a.shape[1]} actuators, but identify fits the four-chamber pneumatic plant, which takes "
-            f"{ACT_DIM} actions (one per opposite pair of chambers); plants with another number of chambers are "
-            "not built yet (issue 21, item 4)")
+            f"the data has {a.shape[1]} actuators, but the chamber layout ({layout.describe()}) takes "
+            f"{layout.n_actions} actions; give the robot's own layout (--chambers, --chamber-rule)")
     if p.shape[1] != 2:
         raise DatasetError(f"the plant observes 2D tip positions; the data has {p.shape[1]} position coordinates")
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(p))):
@@ -211,11 +217,15 @@ def initial_guess(plant, base, actions, positions, n_train, simulate_fn, fit_sca
 
 def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, model: str = "memory",
               config: FitConfig = FULL, base: FourChamberParams | None = None,
+              layout: ChamberLayout | None = None,
               log: Callable[[str], None] = lambda s: None) -> tuple[FitResult, Callable]:
     """Fit the plant to checked data (:func:`check_data`); return the :class:`FitResult` and the compiled
     free-run simulator ``(params, actions) -> positions`` (plant frame), reused for the evaluation."""
-    base = _params() if base is None else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), base)
-    plant = FourChamberRobot(period_s=float(period_s), model=model, forward_mode=True)
+    layout = default_layout(actions.shape[1]) if layout is None else layout
+    base = (_params(n_chambers=layout.n_chambers) if base is None
+            else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), base))
+    plant = FourChamberRobot(period_s=float(period_s), model=model, forward_mode=True, layout=layout)
+    plant.check_chambers(base)
     n_train = round(actions.shape[0] * (1.0 - config.holdout))
     sim = jax.jit(lambda p, a: simulate(plant, p, a))
     log(f"initial observation map from the base robot's free run on {n_train} fitted periods")
@@ -330,7 +340,7 @@ def static_gains(unc: dict) -> dict:
     coords = unc["coordinates"]
     k = labels.index("bend_stiffness")
     out = {}
-    for i in range(4):
+    for i in range(sum(label.startswith("chamber_gain[") for label in labels)):
         g = labels.index(f"chamber_gain[{i}]")
         z = coords[labels[g]]["z"] - coords["bend_stiffness"]["z"]
         ok = coords[labels[g]]["sd_z"] is not None and coords["bend_stiffness"]["sd_z"] is not None

@@ -1,4 +1,4 @@
-"""``identify``: fit the four-chamber plant to a dataset, report what the data can and cannot inform, and
+"""``identify``: fit the pneumatic plant (the paper's four chambers, or any :class:`~jaxsoft.ChamberLayout`) to a dataset, report what the data can and cannot inform, and
 compare the twin's held-out predictions with baselines fitted on the same split.
 
 Held-out figures, each the mean of ``100 |error| / side`` over the held-out periods, ``side`` the largest span
@@ -23,10 +23,12 @@ from typing import Callable
 import jax.numpy as jnp
 import numpy as np
 
-from ..plants._pneumatic import FourChamberParams
+from ..learn._dataset import workspace_of
+from ..plants._pneumatic import PAPER_LAYOUT, ChamberLayout, FourChamberParams
 from ..recordings._fingerprint import arx_errors_pct, cubic_residual_pct, fingerprint
 from ._coords import MEMORY_NAMES, ObservationMap
-from ._fit import FULL, QUICK, FitConfig, check_data, fit_plant, parameter_table, static_gains, uncertainty
+from ._fit import (FULL, QUICK, FitConfig, check_data, default_layout, fit_plant, parameter_table, static_gains,
+                   uncertainty)
 from ._lstm_forward import QUICK_FORWARD, ForwardConfig, fit_forward_lstm
 
 
@@ -48,6 +50,7 @@ class IdentifyResult:
         heldout: ``t`` (period index), measured ``positions``, ``twin`` and ``lstm`` predictions over the
             held-out part (mm), for plots.
         wall_s: seconds per stage.
+        layout: the robot's chambers (:class:`~jaxsoft.ChamberLayout`) the twin was fitted with.
     """
 
     params: FourChamberParams
@@ -61,12 +64,14 @@ class IdentifyResult:
     fingerprints: dict
     heldout: dict
     wall_s: dict
+    layout: ChamberLayout = PAPER_LAYOUT
 
     def to_json(self) -> dict:
         """Everything but the held-out arrays, JSON-ready."""
         from ..plants._robot_file import params_to_json
 
-        return {"model": self.model, "period_s": self.period_s, "params": params_to_json(self.params),
+        return {"model": self.model, "period_s": self.period_s, "chambers": self.layout.to_json(),
+                "params": params_to_json(self.params),
                 "observation_map": self.observation_map.to_json(), "parameters": self.parameters,
                 "non_identifiable": self.non_identifiable, "fit": self.fit, "prediction": self.prediction,
                 "fingerprints": self.fingerprints, "wall_s": self.wall_s}
@@ -84,14 +89,14 @@ def _k_step_pct(pred: np.ndarray, meas: np.ndarray, k: int, side: float) -> floa
 
 def identify(positions, actions, *, period_s: float, model: str = "memory", quick: bool = False,
              config: FitConfig | None = None, forward: ForwardConfig | None = None,
-             base: FourChamberParams | None = None, baselines: bool = True,
+             base: FourChamberParams | None = None, baselines: bool = True, layout: ChamberLayout | None = None,
              log: Callable[[str], None] = lambda s: None) -> IdentifyResult:
     """Fit the four-chamber plant's physical parameters to one dataset by least squares (``_fit``), and
     compare the twin with baselines on the held-out part (module docstring).
 
     Args:
         positions: ``(T + 1, 2)`` tip positions (mm), ``positions[t + 1]`` at the end of period ``t``.
-        actions: ``(T, 2)`` actions in [-1, 1].
+        actions: ``(T, m)`` actions in [-1, 1], one per action of the chamber layout.
         period_s: the control period (s).
         model: the plant model to fit (``"memory"``, or ``"quasi_static"``).
         quick: small sizes (``QUICK`` and ``QUICK_FORWARD``), for tests and a first look.
@@ -99,14 +104,16 @@ def identify(positions, actions, *, period_s: float, model: str = "memory", quic
         base: the robot whose unfitted parameters (length, mass, rig) the twin keeps and whose fitted ones
             start the search; default the mold's nominal robot.
         baselines: fit the LSTM forward model too (the cubic map and ARX always run; they take a second).
+        layout: the robot's chambers (:class:`~jaxsoft.ChamberLayout`); default the paper's four for 2 actions,
+            else ``m`` chambers evenly spaced with one action each (``_fit.default_layout``).
         log: called with one line per stage (a progress report).
 
     Returns:
         An :class:`IdentifyResult`.
 
     Raises:
-        DatasetError: data the plant cannot take (e.g. 3 actuators: plants with another number of chambers
-            are not built yet), non-finite values, too few samples.
+        DatasetError: data the plant cannot take (a number of actuators other than the layout's actions),
+            non-finite values, too few samples.
         ConfigError: a bad period or model.
 
     Examples:
@@ -120,13 +127,14 @@ def identify(positions, actions, *, period_s: float, model: str = "memory", quic
     """
     config = (QUICK if quick else FULL) if config is None else config
     forward = (QUICK_FORWARD if quick else ForwardConfig()) if forward is None else forward
-    a, p = check_data(positions, actions, period_s, model, config)
+    a, p = check_data(positions, actions, period_s, model, config, layout)
+    layout = default_layout(a.shape[1]) if layout is None else layout
     T = a.shape[0]
     n_train = round(T * (1.0 - config.holdout))
     side = float(np.max(p.max(0) - p.min(0)))
     walls = {}
     t0 = time.perf_counter()
-    fit, sim = fit_plant(a, p, period_s=period_s, model=model, config=config, base=base, log=log)
+    fit, sim = fit_plant(a, p, period_s=period_s, model=model, config=config, base=base, layout=layout, log=log)
     walls["fit"] = time.perf_counter() - t0
     unc = uncertainty(fit, config.flat_rtol, config.flat_loading)
     table = parameter_table(fit, unc)
@@ -171,8 +179,9 @@ def identify(positions, actions, *, period_s: float, model: str = "memory", quic
                 "flat_directions": unc["flat_directions"], "config": dataclasses.asdict(config),
                 "labels": unc["labels"], "covariance_z": unc["covariance_z"], "static_gains": static_gains(unc),
                 "n_samples": int(T), "n_fitted": int(n_train), "n_held_out": int(T - n_train), "side": side,
+                "plant_workspace": workspace_of(fit.observation_map.invert(p)),
                 "memory_names": [n for n in MEMORY_NAMES if any(k.startswith(n) for k in table)]}
-    return IdentifyResult(params=fit.params, observation_map=fit.observation_map, model=model,
+    return IdentifyResult(params=fit.params, observation_map=fit.observation_map, model=model, layout=layout,
                           period_s=float(period_s), parameters=table, non_identifiable=non_ident, fit=fit_info,
                           prediction=pred, fingerprints=fps, heldout=heldout,
                           wall_s={k: round(v, 2) for k, v in walls.items()})

@@ -125,7 +125,8 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, *, data_path: 
                                                                     ("steps", "converged", "sigma_mm", "config")},
                   "non_identifiable": result.non_identifiable}
     save_robot(out / "twin.json", result.params, name=name, model=result.model, period_s=result.period_s,
-               observation_map=result.observation_map.to_json(), provenance=provenance)
+               observation_map=result.observation_map.to_json(), provenance=provenance, layout=result.layout,
+               workspace=result.fit.get("plant_workspace"))
     doc = result.to_json()
     doc["data"] = str(data_path)
     doc["command"] = command

@@ -20,6 +20,9 @@ from ._pneumatic import MAX_PRESSURE_BAR as MAX_PRESSURE_BAR
 from ._pneumatic import MODELS as PLANT_MODELS
 from ._pneumatic import FourChamberParams as FourChamberParams
 from ._pneumatic import FourChamberRobot as FourChamberRobot
+from ._pneumatic import ChamberLayout as ChamberLayout
+from ._pneumatic import PAPER_LAYOUT as PAPER_LAYOUT
+from ._pneumatic import PneumaticRobot as PneumaticRobot
 from ._pneumatic import PlantState as PlantState
 from ._pneumatic import chamber_commands as chamber_commands
 from ._registry import PlantEntry as PlantEntry
@@ -38,6 +41,7 @@ from ._robots import WORKSPACE_MM as WORKSPACE_MM
 from ._robots import arm_grid as arm_grid
 from ._robots import index_params as index_params
 from ._robots import named_robot as named_robot
+from ._robots import nominal_robot as nominal_robot
 from ._robots import named_robots as named_robots
 from ._robots import population_size as population_size
 from ._robots import rotate_on_base as rotate_on_base

@@ -13,8 +13,8 @@ import numpy as np
 from .._errors import ConfigError
 from ._arm import ARM_WORKSPACE_RAD, SoftArm, arm_params, arm_trajectory
 from ._memory_figures import scale_memory
-from ._pneumatic import FourChamberRobot
-from ._registry import PlantEntry, Population, PopulationSpec, register_plant
+from ._pneumatic import PAPER_LAYOUT, FourChamberRobot
+from ._registry import PlantEntry, Population, PopulationSpec, register_file_plants, register_plant
 from ._robot_file import is_robot_file, resolve_robot
 from ._robots import WORKSPACE_HALF_SIDE_MM, WORKSPACE_MM, arm_grid, named_robots, sample_variants, stack_params
 from ._trajectories import TRAJECTORY_NAMES, trajectory
@@ -43,8 +43,13 @@ def _four_chamber_robots(config: PopulationSpec) -> Population:
             names += list(config.robots)
         else:  # robot files (jaxsoft identify's twin.json) beside named robots
             resolved = [resolve_robot(r) for r in config.robots]
-            parts.append(stack_params([params for _, params, _ in resolved]))
-            names += [name for name, _, _ in resolved]
+            other = [r for r, (_, _, _, layout) in zip(config.robots, resolved) if layout != PAPER_LAYOUT]
+            if other:
+                raise ConfigError(f"robot file {other[0]} has another chamber layout than the paper's four "
+                                  f"chambers ({resolved[config.robots.index(other[0])][3].describe()}); run it as "
+                                  f"its own plant: --plant {other[0]}")
+            parts.append(stack_params([params for _, params, _, _ in resolved]))
+            names += [name for name, _, _, _ in resolved]
         groups += [n.rstrip("0123456789") for n in names[-len(config.robots):]]
     if config.variants:
         parts.append(sample_variants(jax.random.PRNGKey(config.variant_seed), config.variants, spread=config.spread))
@@ -131,6 +136,69 @@ register_plant(_four_chamber_entry(
 register_plant(_four_chamber_entry(
     "four_chamber_quasi_static", "the four-chamber robot without memory (first-order chamber lags, elastic body)",
     "quasi_static", _four_chamber_robots, _quasi_static_check))
+
+def robot_file_entry(path: str) -> PlantEntry:
+    """The plant entry of a robot file (``--plant twin.json``): the robot's own plant (its chamber layout, model
+    and control period), its working space (the file's ``workspace``: the percentage error's scale, the
+    kinematics controller's position scale, the paper's trajectories resized into it), and a population of the
+    robot itself then ``variants`` robots of its mold (``sample_variants(..., around=robot)``).
+
+    Raises:
+        ConfigError: the file does not load, or has no working space (a robot file written by ``jaxsoft
+            identify`` has one).
+    """
+    from .._errors import JaxsoftError
+    from ._robot_file import load_robot
+    from ._trajectories import scaled_trajectory
+
+    try:
+        rf = load_robot(path)
+    except JaxsoftError as exc:
+        raise ConfigError(f"--plant {path}: {exc}") from None
+    if rf.workspace is None:
+        raise ConfigError(f"--plant {path}: the robot file has no 'workspace' (the working space its data span, "
+                          "which sizes the trajectories and the percentage error); jaxsoft identify writes it, "
+                          "or give save_robot(..., workspace=jaxsoft.learn.workspace_of(positions))")
+    side, centre = float(rf.workspace["side"]), tuple(rf.workspace["centre"])
+
+    def population(config: PopulationSpec) -> Population:
+        parts = [jax.tree_util.tree_map(lambda v: np.asarray(v)[None], rf.params)]
+        names, groups = [rf.name], [rf.name]
+        if config.variants:
+            parts.append(sample_variants(jax.random.PRNGKey(config.variant_seed), config.variants,
+                                         spread=config.spread, around=rf.params))
+            names += [f"variant{i}" for i in range(config.variants)]
+            groups += ["variant"] * config.variants
+        params = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+        return Population(params, tuple(names), tuple(groups))
+
+    def check(config: PopulationSpec) -> None:
+        if config.robots:
+            raise ConfigError(f"--plant {path} runs the robot of that file and --variants around it; --robots "
+                              f"{','.join(config.robots)} does not apply (named robots have the paper's layout)")
+        if config.memory_scales:
+            raise ConfigError(f"--plant {path}: memory_scales apply to the built-in four_chamber plant only")
+        if config.arm_e_pa or config.arm_nu:
+            raise ConfigError(f"--plant {path}: E and nu are arm parameters")
+
+    return PlantEntry(
+        name=str(path),
+        description=f"robot file {path}: {rf.name}, {rf.layout.describe()}, {rf.model} model, "
+                    f"working space {side:.3g} mm",
+        make=lambda period_s: rf.plant(float(period_s)),
+        default_period_s=rf.period_s,
+        obs_dim=2,
+        act_dim=rf.layout.n_actions,
+        workspace=side,
+        position_scale=side / 2,
+        trajectories=TRAJECTORY_NAMES,
+        targets=lambda name, n_targets: scaled_trajectory(name, n_targets, side, centre),
+        population=population,
+        check_config=check,
+    )
+
+
+register_file_plants(robot_file_entry)
 
 register_plant(PlantEntry(
     name="arm",

@@ -7,7 +7,9 @@ The two actuation values select, by sign, one chamber of each opposite pair:
 * ``a[0] > 0`` pressurises the chamber at 180 deg (tip toward +x), ``a[0] < 0`` the one at 0 deg;
 * ``a[1] > 0`` pressurises the chamber at 270 deg (tip toward +y), ``a[1] < 0`` the one at 90 deg;
 
-at ``|a| * 0.5 bar``. Two models of the same robot (``FourChamberRobot(model=...)``):
+at ``|a| * 0.5 bar``. Other robots of the same construction take a :class:`ChamberLayout`: any number of
+chambers at given angles, each with its own action (``rule="each"``, e.g. a three-chamber arm) or one action per
+opposite pair (``rule="pairs"``, the paper's rule, the default layout). Two models of the same robot (``FourChamberRobot(model=...)``):
 
 * ``"memory"`` (default): the body creeps and relaxes (a generalised Maxwell element per bending
   coordinate, ``_viscoelastic``), rubs (a smoothed Maxwell-slip element per joint, ``_hysteresis``), and
@@ -68,8 +70,9 @@ class FourChamberParams(NamedTuple):
         asymmetry: ``(2,)`` direction-dependent stiffness vector ``c`` (dimensionless): the small-angle
             stiffness for a bend in direction ``u`` is ``k (1 + 2/3 c.u)``.
         damping: viscous bending damping of the whole body (N m s / rad).
-        chamber_gain: ``(4,)`` bending moment per bar of each chamber (N m / bar).
-        chamber_tau_s: ``(4,)`` pressure time constant of each chamber (s).
+        chamber_gain: ``(n_chambers,)`` bending moment per bar of each chamber (N m / bar); 4 for the paper's
+            robot, one per chamber of the plant's ``layout`` in general (as ``chamber_tau_s`` and ``chamber_volume_ml``).
+        chamber_tau_s: ``(n_chambers,)`` pressure time constant of each chamber (s).
         delay_s: transport delay from valve command to chamber (s).
         actuation_noise_bar: std of the pressure noise added to each command (bar).
         sensor_noise_mm: std of the tracker noise per axis (mm).
@@ -82,7 +85,7 @@ class FourChamberParams(NamedTuple):
         valve_conductance: sonic conductance ``C`` of each valve path, ISO 6358 (dm^3 / (s bar)).
         critical_ratio: critical pressure ratio ``b`` of the valve, ISO 6358 (-).
         regulator_band_bar: pressure error over which a valve opens fully (bar).
-        chamber_volume_ml: ``(4,)`` dead volume of each chamber with its tube at 0 bar (mL).
+        chamber_volume_ml: ``(n_chambers,)`` dead volume of each chamber with its tube at 0 bar (mL).
         volume_compliance: relative growth of the volume per bar, ``V = V0 (1 + kappa p)`` (1 / bar).
     """
 
@@ -93,8 +96,8 @@ class FourChamberParams(NamedTuple):
     stiffening: Float[Array, ""]
     asymmetry: Float[Array, "2"]
     damping: Float[Array, ""]
-    chamber_gain: Float[Array, "4"]
-    chamber_tau_s: Float[Array, "4"]
+    chamber_gain: Float[Array, " chambers"]
+    chamber_tau_s: Float[Array, " chambers"]
     delay_s: Float[Array, ""]
     actuation_noise_bar: Float[Array, ""]
     sensor_noise_mm: Float[Array, ""]
@@ -107,7 +110,7 @@ class FourChamberParams(NamedTuple):
     valve_conductance: Float[Array, ""]
     critical_ratio: Float[Array, ""]
     regulator_band_bar: Float[Array, ""]
-    chamber_volume_ml: Float[Array, "4"]
+    chamber_volume_ml: Float[Array, " chambers"]
     volume_compliance: Float[Array, ""]
 
 
@@ -122,8 +125,9 @@ class PlantState(NamedTuple):
         q: bending coordinates of the chain's joints (rad), shape ``(dof,)`` with ``dof = 2 n_links``
             (an x and a y bend per link).
         qd: their rates (rad/s), shape ``(dof,)``.
-        pressure: chamber pressures (bar, gauge), shape ``(4,)``, chambers at 0, 90, 180, 270 degrees.
-        command: the valve set-points (bar) of the last period, shape ``(4,)``.
+        pressure: chamber pressures (bar, gauge), shape ``(n_chambers,)`` (the paper's robot: 4, chambers at 0,
+            90, 180, 270 degrees).
+        command: the valve set-points (bar) of the last period, shape ``(n_chambers,)``.
         branch: the Maxwell branches' dashpot coordinates (rad), shape ``(2, dof)`` (fast, slow).
         slip: the friction elements' deflections (rad), shape ``(dof,)``.
     """
@@ -183,8 +187,117 @@ def validate_params(params: NamedTuple, bounds: dict | None = None) -> None:
             raise ParameterError(f"parameter '{name}' must lie in {bracket}{lo}, {hi}], got {arr}")
 
 
+RULES = ("pairs", "each")
+"""How a :class:`ChamberLayout` maps actions to chamber set-points: ``"pairs"`` (the paper's rule: one action per
+opposite pair of chambers, its sign choosing the chamber) or ``"each"`` (one action per chamber: ``-1`` vented,
+``+1`` the full set-point, ``(a + 1) / 2 * MAX_PRESSURE_BAR`` between)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ChamberLayout:
+    """Where a pneumatic robot's chambers sit around its body and which action drives each (static, hashable:
+    part of the plant's configuration, not of the robot's parameters).
+
+    A pressurised chamber at angle ``theta`` bends the body away from itself: its moment points along
+    ``-(cos theta, sin theta)`` in the sensing plane, scaled by the chamber's own gain.
+
+    Attributes:
+        angles_deg: the chambers' angles around the body in the sensing plane (degrees), chamber ``i`` at
+            ``angles_deg[i]``; the parameters' per-chamber fields (``chamber_gain``, ``chamber_tau_s``,
+            ``chamber_volume_ml``) have one entry per chamber, in this order.
+        rule: ``"pairs"``: ``n / 2`` actions, action ``j`` driving chamber ``j + n/2`` for ``a > 0`` and chamber
+            ``j`` for ``a < 0`` at ``|a| * MAX_PRESSURE_BAR`` (chambers ``j`` and ``j + n/2`` must be opposite);
+            ``"each"``: ``n`` actions, chamber ``i`` at ``(a_i + 1) / 2 * MAX_PRESSURE_BAR``.
+
+    Examples:
+        >>> import jaxsoft
+        >>> jaxsoft.PAPER_LAYOUT.n_chambers, jaxsoft.PAPER_LAYOUT.n_actions      # the paper's robot
+        (4, 2)
+        >>> arm = jaxsoft.ChamberLayout.evenly(3)                                # a three-chamber arm
+        >>> arm.angles_deg, arm.rule, arm.n_actions
+        ((0.0, 120.0, 240.0), 'each', 3)
+    """
+
+    angles_deg: tuple = (0.0, 90.0, 180.0, 270.0)
+    rule: str = "pairs"
+
+    def __post_init__(self):
+        try:
+            angles = tuple(float(a) for a in self.angles_deg)
+        except (TypeError, ValueError):
+            raise ParameterError(f"chamber angles must be numbers (degrees), got {self.angles_deg!r}") from None
+        object.__setattr__(self, "angles_deg", angles)
+        if not angles or not all(np.isfinite(angles)):
+            raise ParameterError(f"a chamber layout needs at least one chamber at a finite angle, got {angles!r}")
+        if self.rule not in RULES:
+            raise ParameterError(f"chamber rule must be one of {', '.join(repr(r) for r in RULES)}, got {self.rule!r}")
+        if self.rule == "pairs":
+            n = len(angles)
+            if n % 2:
+                raise ParameterError(f"the 'pairs' rule needs an even number of chambers (one action per opposite "
+                                     f"pair), got {n} chambers; use rule 'each' for one action per chamber")
+            for j in range(n // 2):
+                gap = (angles[j + n // 2] - angles[j]) % 360.0
+                if abs(gap - 180.0) > 1.0:
+                    raise ParameterError(f"the 'pairs' rule pairs chamber {j} ({angles[j]:g} deg) with chamber "
+                                         f"{j + n // 2} ({angles[j + n // 2]:g} deg), which are not opposite")
+
+    @classmethod
+    def evenly(cls, n: int, rule: str = "each", start_deg: float = 0.0) -> "ChamberLayout":
+        """``n`` chambers evenly spaced from ``start_deg`` (e.g. three at 0, 120 and 240 degrees)."""
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise ParameterError(f"the number of chambers must be an integer >= 1, got {n!r}")
+        return cls(tuple(float(start_deg) + 360.0 * i / int(n) for i in range(int(n))), rule)
+
+    @property
+    def n_chambers(self) -> int:
+        return len(self.angles_deg)
+
+    @property
+    def n_actions(self) -> int:
+        return self.n_chambers // 2 if self.rule == "pairs" else self.n_chambers
+
+    @property
+    def angles_rad(self) -> np.ndarray:
+        """``(n_chambers,)`` float32 angles (rad): degrees over 180 in float32 times float32 pi, so the paper's
+        layout gives ``CHAMBER_ANGLES_RAD`` bit for bit."""
+        return (np.asarray(self.angles_deg, np.float64) / 180.0).astype(np.float32) * np.float32(np.pi)
+
+    def commands(self, action: Float[Array, " act"]) -> Float[Array, " chambers"]:
+        """Valve set-points (bar) of the chambers for an action in ``[-1, 1]^n_actions`` (clipped)."""
+        a = jnp.clip(action, -1.0, 1.0)
+        if self.rule == "each":
+            return MAX_PRESSURE_BAR * 0.5 * (a + 1.0)
+        pos, neg = jnp.maximum(a, 0.0), jnp.maximum(-a, 0.0)
+        # chamber j (angle theta) pushes toward -theta; chamber j + n/2, opposite, toward +theta
+        return MAX_PRESSURE_BAR * jnp.concatenate([neg, pos])
+
+    def to_json(self) -> dict:
+        return {"angles_deg": list(self.angles_deg), "rule": self.rule}
+
+    @classmethod
+    def from_json(cls, doc, where: str = "chamber layout") -> "ChamberLayout":
+        if not isinstance(doc, dict) or set(doc) != {"angles_deg", "rule"} or not isinstance(doc["angles_deg"], list):
+            raise ParameterError(f"{where}: needs 'angles_deg' (a list of degrees) and 'rule' ({', '.join(RULES)}), "
+                                 f"got {doc!r}")
+        try:
+            return cls(tuple(doc["angles_deg"]), doc["rule"])
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+
+    def describe(self) -> str:
+        """``"3 chambers at 0, 120, 240 deg, one action each"`` (for reports and errors)."""
+        how = "one action each" if self.rule == "each" else "one action per opposite pair"
+        return f"{self.n_chambers} chambers at {', '.join(f'{a:g}' for a in self.angles_deg)} deg, {how}"
+
+
+PAPER_LAYOUT = ChamberLayout()
+"""The paper's robot: four chambers at 0, 90, 180 and 270 degrees, one action per opposite pair."""
+
+
 def chamber_commands(action: Float[Array, "2"]) -> Float[Array, "4"]:
-    """Valve set-points (bar) of the four chambers for an action in [-1, 1]^2 (clipped).
+    """Valve set-points (bar) of the paper's four chambers for an action in [-1, 1]^2 (clipped)
+    (``PAPER_LAYOUT.commands``).
 
     Args:
         action: ``(2,)`` actuation in [-1, 1] (clipped): ``a[0] > 0`` fills the chamber at 180 deg (tip
@@ -194,15 +307,13 @@ def chamber_commands(action: Float[Array, "2"]) -> Float[Array, "4"]:
         ``(4,)`` set-points (bar) of the chambers at 0, 90, 180 and 270 degrees, each in
         ``[0, MAX_PRESSURE_BAR]``; at most one chamber of each opposite pair is non-zero.
     """
-    a = jnp.clip(action, -1.0, 1.0)
-    pos, neg = jnp.maximum(a, 0.0), jnp.maximum(-a, 0.0)
-    # chamber 0 (+x) pushes toward -x; chamber 2 (-x) toward +x; chamber 1 (+y) toward -y; 3 toward +y
-    return MAX_PRESSURE_BAR * jnp.stack([neg[0], neg[1], pos[0], pos[1]])
+    return PAPER_LAYOUT.commands(action)
 
 
-def _bend_moment(params: FourChamberParams, pressure: Float[Array, "4"]) -> Float[Array, "2"]:
+def _bend_moment(params: FourChamberParams, pressure: Float[Array, " chambers"],
+                 angles_rad: np.ndarray = CHAMBER_ANGLES_RAD) -> Float[Array, "2"]:
     """Bending moment (N m) in bend coordinates produced by the chamber pressures (bar)."""
-    direction = -jnp.stack([jnp.cos(CHAMBER_ANGLES_RAD), jnp.sin(CHAMBER_ANGLES_RAD)], axis=-1)
+    direction = -jnp.stack([jnp.cos(angles_rad), jnp.sin(angles_rad)], axis=-1)
     return (params.chamber_gain * pressure) @ direction
 
 
@@ -224,6 +335,10 @@ class FourChamberRobot:
         forward_mode: differentiate the ODE solves in forward mode (``diffrax.ForwardMode``): ``jax.jvp`` /
             ``jax.jacfwd`` through :meth:`step` then work and reverse mode does not (``jaxsoft.identify`` uses
             it for the Jacobian of its residuals; a few parameters, many residuals). Values are unchanged.
+        layout: where the chambers sit and which action drives each (:class:`ChamberLayout`); default the
+            paper's four chambers, one action per opposite pair (``act_dim`` 2). A three-chamber arm:
+            ``layout=ChamberLayout.evenly(3)`` (``act_dim`` 3), with parameters of three chambers
+            (``jaxsoft.nominal_robot(3)``). ``PneumaticRobot`` is the same class.
 
     Examples:
         >>> import jax, jax.numpy as jnp, jaxsoft
@@ -241,14 +356,30 @@ class FourChamberRobot:
     adaptive: bool = False
     model: str = "memory"
     forward_mode: bool = False
+    layout: ChamberLayout = PAPER_LAYOUT
 
     obs_dim = 2
-    act_dim = 2
 
     def __post_init__(self):
         check_plant_config(self.period_s, self.n_links, self.n_substeps, max_links=32, max_substeps=1000)
         if not isinstance(self.model, str) or self.model not in MODELS:
             raise ParameterError(f"model must be one of {', '.join(repr(m) for m in MODELS)}, got {self.model!r}")
+        if not isinstance(self.layout, ChamberLayout):
+            raise ParameterError(f"layout must be a jaxsoft.ChamberLayout, got {type(self.layout).__name__}")
+
+    @property
+    def act_dim(self) -> int:
+        """Actions per period: 2 for the paper's layout, ``layout.n_actions`` in general."""
+        return self.layout.n_actions
+
+    def check_chambers(self, params: FourChamberParams) -> None:
+        """Raise ``ParameterError`` unless the per-chamber parameters have one entry per chamber of the layout."""
+        for name in ("chamber_gain", "chamber_tau_s", "chamber_volume_ml"):
+            n = np.shape(getattr(params, name))[-1:] or (None,)
+            if n[0] != self.layout.n_chambers:
+                raise ParameterError(f"parameter '{name}' has {n[0]} chambers, but the plant's layout has "
+                                     f"{self.layout.describe()}; give parameters of that many chambers "
+                                     f"(jaxsoft.nominal_robot({self.layout.n_chambers})) or the robot's own layout")
 
     @property
     def dof(self) -> int:
@@ -257,9 +388,11 @@ class FourChamberRobot:
     def init(self, params: FourChamberParams) -> PlantState:
         """Robot at rest, straight, chambers vented, fully relaxed."""
         validate_params(params)
+        self.check_chambers(params)
         dtype = jnp.asarray(params.bend_stiffness).dtype
         zeros = jnp.zeros(self.dof, dtype=dtype)
-        return PlantState(q=zeros, qd=zeros, pressure=jnp.zeros(4, dtype), command=jnp.zeros(4, dtype),
+        n = self.layout.n_chambers
+        return PlantState(q=zeros, qd=zeros, pressure=jnp.zeros(n, dtype), command=jnp.zeros(n, dtype),
                           branch=jnp.zeros((2, self.dof), dtype), slip=zeros)
 
     # --- model pieces -------------------------------------------------------------------------
@@ -289,7 +422,7 @@ class FourChamberRobot:
         params, pressure_at = args
         q, qd = y
         lengths, masses, rot = self._geometry(params)
-        moment = _bend_moment(params, pressure_at(t))
+        moment = _bend_moment(params, pressure_at(t), self.layout.angles_rad)
         force = jnp.tile(moment, self.n_links)
         return qd, self._chain_qdd(params, q, qd, force, lengths, masses, rot)
 
@@ -320,7 +453,7 @@ class FourChamberRobot:
         k_branch = n * branch_stiffness(params.bend_stiffness, params.relaxed_ratio, params.prony_fast_share)
         delta = params.slip_angle_rad / n  # per joint: a uniform bend splits evenly over the joints
         friction = slip_moment(slip.reshape(n, 2), params.friction_moment, delta).reshape(-1)
-        force = jnp.tile(_bend_moment(params, pressure), n) + branch_moment(k_branch, q, branch) + friction
+        force = jnp.tile(_bend_moment(params, pressure, self.layout.angles_rad), n) + branch_moment(k_branch, q, branch) + friction
         qdd = self._chain_qdd(params, q, qd, force, lengths, masses, rot)
         flow = regulator_mass_flow(pressure, setpoint, params.supply_pressure_bar, params.valve_conductance,
                                    params.critical_ratio, params.regulator_band_bar)
@@ -345,13 +478,13 @@ class FourChamberRobot:
         return PlantState(q=q, qd=qd, pressure=pressure, command=command, branch=branch, slip=slip)
 
     def step(
-        self, params: FourChamberParams, state: PlantState, action: Float[Array, "2"], key: PRNGKeyArray
+        self, params: FourChamberParams, state: PlantState, action: Float[Array, " act"], key: PRNGKeyArray
     ) -> tuple[PlantState, Float[Array, "2"]]:
         """Advance one control period with ``action`` held; return the new state and the measured tip
         position (mm, sensing plane, with tracker noise)."""
         k_act, k_obs = jax.random.split(key)
-        command = chamber_commands(action)
-        noise = params.actuation_noise_bar * jax.random.normal(k_act, (4,), command.dtype)
+        command = self.layout.commands(action)
+        noise = params.actuation_noise_bar * jax.random.normal(k_act, (self.layout.n_chambers,), command.dtype)
         command = jnp.clip(command + jnp.where(command > 0, noise, 0.0), 0.0, MAX_PRESSURE_BAR)
         delay = jnp.clip(params.delay_s, 0.0, self.period_s)
         if self.model == "memory":
@@ -372,3 +505,8 @@ class FourChamberRobot:
         lengths, _, _ = self._geometry(params)
         _, tip, _ = link_frames(state.q, lengths, self.n_links, 2)
         return 1000.0 * tip[:2]
+
+
+PneumaticRobot = FourChamberRobot
+"""The pneumatic PRB robot with any :class:`ChamberLayout` (the same class as :class:`FourChamberRobot`, whose
+default layout is the paper's four chambers)."""

@@ -113,6 +113,13 @@ class PlantEntry:
 
 
 _REGISTRY: dict[str, PlantEntry] = {}
+_FILE_ENTRY: list[Callable[[str], PlantEntry]] = []  # robot file -> its entry (set by _catalogue)
+
+
+def register_file_plants(factory: Callable[[str], PlantEntry]) -> None:
+    """Make :func:`plant_entry` answer a path ending in ``.json`` with ``factory(path)`` (the catalogue's
+    robot-file entry), so that the registry need not import the plants it lists."""
+    _FILE_ENTRY[:] = [factory]
 
 
 def register_plant(entry: PlantEntry) -> PlantEntry:
@@ -158,7 +165,9 @@ def plant_entry(name: str) -> PlantEntry:
     """The registered plant ``name``: how a study builds it, its population, targets and working space.
 
     Args:
-        name: a registered plant name (one of :func:`plant_names`).
+        name: a registered plant name (one of :func:`plant_names`), or a robot file (a path ending in
+            ``.json``, e.g. ``jaxsoft identify``'s ``twin.json``): that robot's own plant and working space,
+            its population the robot and variants around it (``_catalogue.robot_file_entry``).
 
     Returns:
         The plant's ``PlantEntry``.
@@ -175,7 +184,10 @@ def plant_entry(name: str) -> PlantEntry:
         >>> entry.target_array(["arm"], 50).shape           # (trajectories, n_targets, obs_dim)
         (1, 50, 1)
     """
+    if isinstance(name, str) and name.lower().endswith(".json") and _FILE_ENTRY:
+        return _FILE_ENTRY[0](name)
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise ConfigError(f"unknown plant {name!r}; known plants: {', '.join(_REGISTRY)}") from None
+        raise ConfigError(f"unknown plant {name!r}; known plants: {', '.join(_REGISTRY)}, or a robot file "
+                          "(a path ending in .json, e.g. jaxsoft identify's twin.json)") from None

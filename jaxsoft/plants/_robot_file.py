@@ -1,4 +1,4 @@
-"""Robot files: one four-chamber robot's ``FourChamberParams`` in JSON, with its plant model, control period,
+"""Robot files: one pneumatic robot's ``FourChamberParams`` in JSON, with its plant model, control period,
 the observation map from the plant's frame to the recording's and where it came from (``jaxsoft identify``
 writes them as ``twin.json``).
 
@@ -6,10 +6,16 @@ Format (JSON object): ``format`` (``"jaxsoft-robot"``), ``format_version`` (1), 
 ``PLANT_MODELS``), ``period_s`` (s), ``params`` (every ``FourChamberParams`` field, a number or a list of
 numbers in the field's units), ``observation_map`` (``offset_mm`` (2), ``rotation_rad``, ``scale``: a
 position ``x`` of the plant is ``offset + scale R(rotation) x`` in the recording's frame), ``provenance``
-(free JSON: the data file, the fit, the command).
+(free JSON: the data file, the fit, the command), and ``chambers`` (``angles_deg``, ``rule``: the robot's
+:class:`~jaxsoft.ChamberLayout`; a file without it is the paper's four chambers, one action per pair), which
+sets the number of entries of the per-chamber parameters, and ``workspace`` (optional: the working space the
+robot's data spanned, in the plant's frame, as ``jaxsoft.learn.workspace_of`` gives it: ``side``, ``centre``,
+per-axis ``min``, ``max``, ``span``), which ``--plant ROBOT.json`` sizes its trajectories and its percentage
+error by.
 
 Every command that takes ``--robot`` accepts a path ending in ``.json`` in place of a name
-(:func:`resolve_robot`).
+(:func:`resolve_robot`), and ``--plant ROBOT.json`` (``jaxsoft sweep``, ``jaxsoft adapt``) runs the robot's own
+plant: its layout, model and period, its working space, the robot and variants around it.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import numpy as np
 
 from .._errors import ParameterError, UnknownRobotError
 from .._io import atomic_write_text
-from ._pneumatic import MODELS, FourChamberParams, validate_params
+from ._pneumatic import MODELS, PAPER_LAYOUT, ChamberLayout, FourChamberParams, validate_params
 
 FORMAT = "jaxsoft-robot"
 """The ``format`` field of a robot file."""
@@ -44,6 +50,10 @@ class RobotFile(NamedTuple):
         observation_map: ``{"offset_mm": [x, y], "rotation_rad": r, "scale": s}``, plant frame to the
             recording's frame.
         provenance: where the robot came from (free JSON).
+        layout: the robot's chambers (:class:`~jaxsoft.ChamberLayout`); its plant is
+            ``FourChamberRobot(period_s=period_s, model=model, layout=layout)`` (:meth:`plant`).
+        workspace: the working space of the robot's data in the plant's frame (``side``, ``centre``, ...), or
+            ``None`` where the file has none.
     """
 
     name: str
@@ -52,6 +62,15 @@ class RobotFile(NamedTuple):
     period_s: float
     observation_map: dict
     provenance: dict
+    layout: ChamberLayout = PAPER_LAYOUT
+    workspace: dict | None = None
+
+    def plant(self, period_s: float | None = None, **config):
+        """The robot's plant: its model and layout at ``period_s`` (default its own period)."""
+        from ._pneumatic import FourChamberRobot
+
+        return FourChamberRobot(period_s=float(self.period_s if period_s is None else period_s), model=self.model,
+                                layout=self.layout, **config)
 
 
 def params_to_json(params: FourChamberParams) -> dict:
@@ -63,14 +82,15 @@ def params_to_json(params: FourChamberParams) -> dict:
     return out
 
 
-def params_from_json(values: dict, where: str = "robot file") -> FourChamberParams:
+def params_from_json(values: dict, where: str = "robot file", n_chambers: int = 4) -> FourChamberParams:
     """``FourChamberParams`` (float32) from :func:`params_to_json`'s dict, checked field by field.
 
     Raises:
-        ParameterError: a field is missing, has the wrong shape, or lies outside its allowed range.
+        ParameterError: a field is missing, has the wrong shape (the per-chamber fields: ``n_chambers``
+            entries), or lies outside its allowed range.
     """
-    shapes = {"asymmetry": (2,), "chamber_gain": (4,), "chamber_tau_s": (4,), "prony_tau_s": (2,),
-              "chamber_volume_ml": (4,)}
+    c = (int(n_chambers),)
+    shapes = {"asymmetry": (2,), "chamber_gain": c, "chamber_tau_s": c, "prony_tau_s": (2,), "chamber_volume_ml": c}
     if not isinstance(values, dict):
         raise ParameterError(f"{where}: 'params' must be an object with the fields {', '.join(FourChamberParams._fields)}")
     leaves = {}
@@ -95,7 +115,8 @@ def params_from_json(values: dict, where: str = "robot file") -> FourChamberPara
 
 
 def save_robot(path: str | os.PathLike, params: FourChamberParams, *, name: str = "twin", model: str = "memory",
-               period_s: float = 0.3, observation_map: dict | None = None, provenance: dict | None = None) -> dict:
+               period_s: float = 0.3, observation_map: dict | None = None, provenance: dict | None = None,
+               layout: ChamberLayout = PAPER_LAYOUT, workspace: dict | None = None) -> dict:
     """Write one robot to a robot file (module docstring); return the JSON object written.
 
     Args:
@@ -106,6 +127,9 @@ def save_robot(path: str | os.PathLike, params: FourChamberParams, *, name: str 
         period_s: the control period (s).
         observation_map: plant frame to the recording's frame; default the identity.
         provenance: free JSON (data file, fit, command).
+        layout: the robot's chambers (default the paper's four); ``params`` has one entry per chamber.
+        workspace: the working space of the robot's data in the plant's frame (``jaxsoft.learn.workspace_of``
+            of the plant-frame positions); ``jaxsoft identify`` writes it.
 
     Examples:
         >>> import jaxsoft, tempfile, os
@@ -117,10 +141,17 @@ def save_robot(path: str | os.PathLike, params: FourChamberParams, *, name: str 
     if model not in MODELS:
         raise ParameterError(f"model must be one of {', '.join(repr(m) for m in MODELS)}, got {model!r}")
     validate_params(params)
+    if not isinstance(layout, ChamberLayout):
+        raise ParameterError(f"layout must be a jaxsoft.ChamberLayout, got {type(layout).__name__}")
+    if np.shape(params.chamber_gain) != (layout.n_chambers,):
+        raise ParameterError(f"params have chamber_gain of shape {np.shape(params.chamber_gain)}, but the layout "
+                             f"has {layout.describe()}")
     doc = {"format": FORMAT, "format_version": FORMAT_VERSION, "name": str(name), "model": model,
-           "period_s": float(period_s), "params": params_to_json(params),
+           "period_s": float(period_s), "chambers": layout.to_json(), "params": params_to_json(params),
            "observation_map": dict(_IDENTITY_MAP if observation_map is None else observation_map),
            "provenance": provenance or {}}
+    if workspace is not None:
+        doc["workspace"] = _checked_workspace(workspace, "workspace")
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
     return doc
 
@@ -160,9 +191,31 @@ def load_robot(path: str | os.PathLike) -> RobotFile:
     obs = doc.get("observation_map", _IDENTITY_MAP)
     if not isinstance(obs, dict) or set(_IDENTITY_MAP) - set(obs):
         raise ParameterError(f"robot file {path}: 'observation_map' needs {', '.join(_IDENTITY_MAP)}")
-    params = params_from_json(doc.get("params"), where=f"robot file {path}")
+    layout = PAPER_LAYOUT
+    if "chambers" in doc:
+        layout = ChamberLayout.from_json(doc["chambers"], where=f"robot file {path}: 'chambers'")
+    params = params_from_json(doc.get("params"), where=f"robot file {path}", n_chambers=layout.n_chambers)
+    workspace = None
+    if doc.get("workspace") is not None:
+        workspace = _checked_workspace(doc["workspace"], f"robot file {path}: 'workspace'")
     return RobotFile(name=str(doc.get("name", path.stem)), params=params, model=model, period_s=float(period),
-                     observation_map=obs, provenance=doc.get("provenance") or {})
+                     observation_map=obs, provenance=doc.get("provenance") or {}, layout=layout,
+                     workspace=workspace)
+
+
+def _checked_workspace(ws, where: str) -> dict:
+    """A working space with a positive finite ``side`` and a finite 2D ``centre`` (plain floats)."""
+    try:
+        side = float(ws["side"])
+        centre = [float(c) for c in ws["centre"]]
+    except (TypeError, KeyError, ValueError):
+        raise ParameterError(f"{where}: needs 'side' (mm) and 'centre' ([x, y], mm), got {ws!r}") from None
+    if not (np.isfinite(side) and side > 0) or len(centre) != 2 or not np.all(np.isfinite(centre)):
+        raise ParameterError(f"{where}: 'side' must be positive and 'centre' two finite numbers, got side {side}, "
+                             f"centre {centre}")
+    out = json.loads(json.dumps(ws, default=float))
+    out.update(side=side, centre=centre)
+    return out
 
 
 def is_robot_file(robot: Any) -> bool:
@@ -170,15 +223,16 @@ def is_robot_file(robot: Any) -> bool:
     return isinstance(robot, (str, os.PathLike)) and str(robot).lower().endswith(".json")
 
 
-def resolve_robot(robot: str) -> tuple[str, FourChamberParams, str | None]:
+def resolve_robot(robot: str) -> tuple[str, FourChamberParams, str | None, ChamberLayout]:
     """A ``--robot`` value: a robot name or a robot file.
 
     Args:
         robot: one of ``ROBOT_NAMES`` or a path ending in ``.json`` (a robot file).
 
     Returns:
-        ``(name, params, model)``: the name to record, one robot's ``FourChamberParams`` and the file's plant
-        model (``None`` for a named robot: the command's own default applies).
+        ``(name, params, model, layout)``: the name to record, one robot's ``FourChamberParams``, the file's
+        plant model (``None`` for a named robot: the command's own default applies) and its chamber layout (the
+        paper's for a named robot).
 
     Raises:
         UnknownRobotError: an unknown name or a missing file.
@@ -188,5 +242,5 @@ def resolve_robot(robot: str) -> tuple[str, FourChamberParams, str | None]:
 
     if is_robot_file(robot):
         rf = load_robot(robot)
-        return rf.name, rf.params, rf.model
-    return robot, named_robot(robot), None
+        return rf.name, rf.params, rf.model, rf.layout
+    return robot, named_robot(robot), None, PAPER_LAYOUT

@@ -80,9 +80,10 @@ ARM_E_PA = (5e3, 7.5e3, 10e3, 12.5e3, 15e3)
 ARM_NU = (0.25, 0.375, 0.5, 0.625, 0.75)
 
 
-def _params(dtype=jnp.float32, **overrides) -> FourChamberParams:
+def _params(dtype=jnp.float32, n_chambers: int = 4, **overrides) -> FourChamberParams:
     values = dict(NOMINAL, **overrides)
     as_arr = lambda v, shape=(): jnp.broadcast_to(jnp.asarray(v, dtype), shape)
+    chambers = (int(n_chambers),)
     return FourChamberParams(
         length_m=as_arr(values["length_m"]),
         radius_m=as_arr(values["radius_m"]),
@@ -91,8 +92,8 @@ def _params(dtype=jnp.float32, **overrides) -> FourChamberParams:
         stiffening=as_arr(values["stiffening"]),
         asymmetry=as_arr(values.get("asymmetry", 0.0), (2,)),
         damping=as_arr(values["damping"]),
-        chamber_gain=as_arr(values["chamber_gain"], (4,)),
-        chamber_tau_s=as_arr(values["chamber_tau_s"], (4,)),
+        chamber_gain=as_arr(values["chamber_gain"], chambers),
+        chamber_tau_s=as_arr(values["chamber_tau_s"], chambers),
         delay_s=as_arr(values["delay_s"]),
         actuation_noise_bar=as_arr(values["actuation_noise_bar"]),
         sensor_noise_mm=as_arr(values["sensor_noise_mm"]),
@@ -105,7 +106,7 @@ def _params(dtype=jnp.float32, **overrides) -> FourChamberParams:
         valve_conductance=as_arr(values["valve_conductance"]),
         critical_ratio=as_arr(values["critical_ratio"]),
         regulator_band_bar=as_arr(values["regulator_band_bar"]),
-        chamber_volume_ml=as_arr(values["chamber_volume_ml"], (4,)),
+        chamber_volume_ml=as_arr(values["chamber_volume_ml"], chambers),
         volume_compliance=as_arr(values["volume_compliance"]),
     )
 
@@ -191,10 +192,11 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None,
     n = int(n)
     if around is not None:
         validate_params(around)
-        if np.shape(around.chamber_gain) != (4,):
-            raise ParameterError(f"around must be one robot's parameters (chamber_gain of shape (4,)), "
+        if np.ndim(around.chamber_gain) != 1:
+            raise ParameterError(f"around must be one robot's parameters (chamber_gain of shape (n_chambers,)), "
                                  f"got chamber_gain of shape {np.shape(around.chamber_gain)}")
     base = _params() if around is None else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), around)
+    chambers = tuple(np.shape(base.chamber_gain))
     keys = jax.random.split(key, 8)
     mem_keys = jax.random.split(jax.random.fold_in(key, 1), 6)  # [3] unused: the slip angle is the mold's
     lognormal = lambda k, shape: jnp.exp(spread * jax.random.normal(k, (n,) + shape))
@@ -205,8 +207,8 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None,
         stiffening=base.stiffening * lognormal(keys[1], ()),
         damping=base.damping * lognormal(keys[2], ()),
         mass_kg=base.mass_kg * lognormal(keys[3], ()),
-        chamber_gain=base.chamber_gain * lognormal(keys[4], (4,)),
-        chamber_tau_s=base.chamber_tau_s * lognormal(keys[5], (4,)),
+        chamber_gain=base.chamber_gain * lognormal(keys[4], chambers),
+        chamber_tau_s=base.chamber_tau_s * lognormal(keys[5], chambers),
         delay_s=base.delay_s * lognormal(keys[6], ()),
         asymmetry=(spread * jax.random.normal(keys[7], (n, 2)) if around is None
                    else base.asymmetry + spread * jax.random.normal(keys[7], (n, 2))),
@@ -219,13 +221,28 @@ def sample_variants(key: PRNGKeyArray, n: int, spread: float | None = None,
         prony_tau_s=base.prony_tau_s * lognormal(mem_keys[1], (2,)),
         friction_moment=base.friction_moment * lognormal(mem_keys[2], ()),
         slip_angle_rad=full(base.slip_angle_rad),
-        chamber_volume_ml=base.chamber_volume_ml * lognormal(mem_keys[4], (4,)),
+        chamber_volume_ml=base.chamber_volume_ml * lognormal(mem_keys[4], chambers),
         volume_compliance=base.volume_compliance * lognormal(mem_keys[5], ()),
         supply_pressure_bar=full(base.supply_pressure_bar),
         valve_conductance=full(base.valve_conductance),
         critical_ratio=full(base.critical_ratio),
         regulator_band_bar=full(base.regulator_band_bar),
     )
+
+
+def nominal_robot(n_chambers: int = 4) -> FourChamberParams:
+    """The mold's nominal robot (symmetric, ``NOMINAL``) with ``n_chambers`` chambers, each with the nominal
+    chamber's gain, time constant and volume: the parameters a plant of another :class:`ChamberLayout` starts
+    from (``jaxsoft identify`` fits from it).
+
+    Examples:
+        >>> import jaxsoft
+        >>> jaxsoft.nominal_robot(3).chamber_gain.shape
+        (3,)
+    """
+    if not isinstance(n_chambers, (int, np.integer)) or n_chambers < 1:
+        raise ParameterError(f"the number of chambers must be an integer >= 1, got {n_chambers!r}")
+    return _params(n_chambers=int(n_chambers))
 
 
 def named_robot(name: str) -> FourChamberParams:

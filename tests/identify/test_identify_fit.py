@@ -1,5 +1,6 @@
-"""identify on simulated robots (slow: each fit compiles the plant's forward-mode Jacobian, about 2 minutes on
-the 2-core CPU): a robot with hidden, randomly drawn parameters recovered within the fit's own uncertainty
+"""identify on simulated robots (slow: each fit compiles the plant's forward-mode Jacobian and runs it for a few
+minutes on the 2-core CPU, so the fits run as a ``jaxsoft identify`` child process with optimised code,
+``tests/_optimised.py``): a robot with hidden, randomly drawn parameters recovered within the fit's own uncertainty
 or a stated tolerance, through the CLI end to end (the elastic parameters; the friction and one asymmetry
 component are a known miss of the quick fit, an expected failure); the quasi-static robot's data leave the
 memory parameters near zero or flagged."""
@@ -11,8 +12,8 @@ import numpy as np
 import pytest
 
 import jaxsoft
+from _optimised import run_jaxsoft
 from jaxsoft.cli import main
-from jaxsoft.identify import identify
 from jaxsoft.identify._coords import ObservationMap, flat_names, to_fit
 from jaxsoft.plants._robots import _params, index_params
 
@@ -52,7 +53,7 @@ def hidden_fit(tmp_path_factory):
     data = tmp_path / "hidden.npz"
     jaxsoft.save_dataset(data, np.asarray(a), np.asarray(p), robot="hidden", period_s=0.3)
     out = tmp_path / "twin"
-    assert main(["identify", "--data", str(data), "--out", str(out), "--quick", "--json"]) == 0
+    run_jaxsoft(["identify", "--data", data, "--out", out, "--quick", "--json"])
     truth = to_fit(hidden, ObservationMap(np.zeros(2), np.zeros(()), np.ones(())))
     truth = {k: v for k, v in truth.items() if k not in ("chamber_tau_s", "scale")}
     z_true = dict(zip(flat_names(truth), np.concatenate([np.ravel(truth[k]) for k in sorted(truth)])))
@@ -99,12 +100,17 @@ def test_hidden_robot_every_identifiable_parameter_within_its_uncertainty(hidden
 
 
 @pytest.mark.slow
-def test_quasi_static_data_leave_memory_near_zero_or_flagged():
+def test_quasi_static_data_leave_memory_near_zero_or_flagged(tmp_path):
     plant = jaxsoft.FourChamberRobot(period_s=0.3, model="quasi_static")
     a, p = jaxsoft.collect(plant, jaxsoft.named_robot("alpha0"), jax.random.PRNGKey(2), n_samples=1200)
-    result = identify(np.asarray(p), np.asarray(a), period_s=0.3, quick=True, baselines=False)
-    table = result.parameters
+    jaxsoft.save_dataset(tmp_path / "qs.npz", np.asarray(a), np.asarray(p), robot="alpha0-qs", period_s=0.3)
+    # the memory model fitted (its default) to the memory-free robot's data, without the LSTM baseline
+    run_jaxsoft(["identify", "--data", tmp_path / "qs.npz", "--out", tmp_path / "twin", "--quick", "--no-lstm",
+                 "--json"])
+    doc = json.loads((tmp_path / "twin" / "identify.json").read_text())
+    assert doc["model"] == "memory"
+    table = doc["parameters"]
     relax, fric = table["relaxing"], table["friction_moment"]
     assert (not relax["identifiable"]) or relax["value"] < 0.05, relax
     assert (not fric["identifiable"]) or fric["value"] < 0.25 * 2.4e-4, fric
-    assert result.prediction["twin"]["free_run_pct"] < result.prediction["cubic"]["free_run_pct"] + 0.5
+    assert doc["prediction"]["twin"]["free_run_pct"] < doc["prediction"]["cubic"]["free_run_pct"] + 0.5

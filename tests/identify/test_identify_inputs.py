@@ -10,7 +10,7 @@ import pytest
 
 import jaxsoft
 from jaxsoft import ConfigError, DatasetError, ParameterError, UnknownRobotError
-from jaxsoft.cli import main
+from jaxsoft.cli import CLIError, main
 from jaxsoft.identify import QUICK, identify
 from jaxsoft.identify._coords import ObservationMap, flat_names, from_fit, to_fit
 from jaxsoft.identify._fit import FitResult, check_data, uncertainty, window_starts
@@ -25,11 +25,27 @@ def _walk(T, m=2, seed=0):
     return a, p
 
 
-def test_three_actuators_are_refused_with_the_reason():
+def test_actuators_other_than_the_layouts_actions_are_refused_with_the_reason():
     a, p = _walk(400, m=3)
-    with pytest.raises(DatasetError, match=r"the data has 3 actuators, but identify fits the four-chamber .* takes 2 "
-                                           r"actions .* not built yet"):
-        identify(p, a, period_s=0.3, quick=True)
+    with pytest.raises(DatasetError, match=r"the data has 3 actuators, but the chamber layout \(4 chambers at 0, 90, "
+                                           r"180, 270 deg, one action per opposite pair\) takes 2 actions"):
+        identify(p, a, period_s=0.3, quick=True, layout=jaxsoft.PAPER_LAYOUT)
+
+
+def test_the_default_layout_follows_the_number_of_actuators():
+    from jaxsoft.cli.identify import parse_layout
+    from jaxsoft.identify._fit import default_layout
+
+    assert default_layout(2) == jaxsoft.PAPER_LAYOUT
+    assert default_layout(3) == jaxsoft.ChamberLayout((0.0, 120.0, 240.0), "each")
+    assert parse_layout(None, None, 3) == default_layout(3)
+    assert parse_layout(None, "pairs", 2) == jaxsoft.PAPER_LAYOUT
+    assert parse_layout("10,130,250", None, 3) == jaxsoft.ChamberLayout((10.0, 130.0, 250.0), "each")
+    assert parse_layout(None, "pairs", 3).n_chambers == 6
+    with pytest.raises(CLIError, match="comma-separated angles"):
+        parse_layout("a,b", None, 2)
+    with pytest.raises(CLIError, match="even number of chambers"):
+        parse_layout("0,120,240", "pairs", 3)
 
 
 @pytest.mark.parametrize("case, error, match", [
@@ -111,7 +127,7 @@ def test_robot_file_round_trip_and_errors(tmp_path):
     assert rf.name == "alpha2-twin" and rf.model == "memory" and rf.period_s == 0.25 and rf.provenance == {"x": 1}
     for field in params._fields:
         np.testing.assert_array_equal(getattr(rf.params, field), getattr(params, field), err_msg=field)
-    name, p2, model = resolve_robot(str(path))
+    name, p2, model, layout = resolve_robot(str(path))
     assert name == "alpha2-twin" and model == "memory"
     assert resolve_robot("beta1")[0] == "beta1" and resolve_robot("beta1")[2] is None
     doc = json.loads(path.read_text())
@@ -150,15 +166,19 @@ def test_sample_variants_around_a_robot_centres_on_it():
         jaxsoft.sample_variants(jax.random.PRNGKey(3), 2, around=jaxsoft.named_robots(["alpha0", "beta1"]))
 
 
-def test_cli_refuses_missing_data_and_three_actuators(tmp_path, capsys):
+def test_cli_refuses_missing_data_and_a_layout_the_actuators_do_not_fit(tmp_path, capsys):
     assert main(["identify", "--data", str(tmp_path / "none.npz"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no such file" in err[0]
     a, p = _walk(400, m=3)
     jaxsoft.save_dataset(tmp_path / "three.npz", a, p, robot="sorolex-like", period_s=0.3)
-    assert main(["identify", "--data", str(tmp_path / "three.npz"), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "the data has 3 actuators" in err[-1]
+    for flags, match in ((["--chambers", "0,90,180,270", "--chamber-rule", "pairs"], "the data has 3 actuators"),
+                         (["--chambers", "0,120,240", "--chamber-rule", "pairs"], "even number of chambers"),
+                         (["--chambers", "0,x"], "comma-separated angles")):
+        assert main(["identify", "--data", str(tmp_path / "three.npz"), "--out", str(tmp_path / "o"), *flags]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[-1], (flags, err)
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_robot_file_joins_a_sweep_population(tmp_path):

@@ -14,6 +14,7 @@ from ..._errors import ConfigError, JaxsoftError
 from ..._values import parse_values as parse_values
 from ...controllers._registry import controller_entry, controller_names, parse_w, valid_w
 from ...plants._registry import PopulationSpec, plant_entry, plant_names
+from ...plants._robot_file import is_robot_file
 
 MANIFEST_FORMAT = "jaxsoft-sweep"
 _MANIFEST_VERSION = 1
@@ -119,8 +120,8 @@ class SweepConfig:
         def err(field, allowed, value):
             raise ConfigError(f"sweep config field '{field}' must be {allowed}, got {value!r}")
 
-        if self.plant not in plant_names():
-            err("plant", f"one of {plant_names()}", self.plant)
+        if self.plant not in plant_names() and not is_robot_file(self.plant):
+            err("plant", f"one of {plant_names()} or a robot file (a path ending in .json)", self.plant)
         sweepable = sweep_controllers()
         if self.controller not in sweepable:
             err("controller", f"one of {sweepable}", self.controller)
@@ -186,6 +187,8 @@ class SweepConfig:
     def hashed_dict(self) -> dict:
         """The fields the hash covers: every field, the checkpoint by content (sha256) not by path."""
         d = self.to_dict()
+        if is_robot_file(d["plant"]):  # a robot file by content: an edited or re-identified twin is a new sweep
+            d["plant"] = {"robot_file_sha256": file_sha256(d["plant"])}
         if not d["memory_scales"]:
             del d["memory_scales"]  # so a sweep folder written before this field existed still resumes
         if d["controller"] == "cc":

@@ -1,0 +1,149 @@
+"""Chamber layouts: the pneumatic robot with any number of chambers at given angles, each driven by its own
+action or one action per opposite pair; the paper's four-chamber, two-action robot bit-identical to the plant
+before layouts existed."""
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsoft
+from jaxsoft import PAPER_LAYOUT, ChamberLayout, PneumaticRobot
+from jaxsoft._errors import ParameterError
+from jaxsoft.plants._robot_file import load_robot, save_robot
+
+DATA = Path(__file__).parent / "data"
+
+
+def _rollout(plant, params, actions, seed=0):
+    """Positions after each action (one compiled step, keys ``PRNGKey(seed + t)``) and the last state."""
+    step = jax.jit(plant.step)
+    state = plant.init(params)
+    out = []
+    for t, a in enumerate(actions):
+        state, y = step(params, state, jnp.asarray(a, jnp.float32), jax.random.PRNGKey(seed + t))
+        out.append(np.asarray(y))
+    return np.stack(out), state
+
+
+def test_the_papers_layout_is_bit_identical_to_the_plant_before_layouts():
+    """``paper_layout_rollout.npz`` holds 12 periods of alpha0 and beta2 (memory and quasi-static models, noise
+    on) computed by the plant at commit a0e9a7b, before chamber layouts existed, under the test suite's XLA flags
+    (``tests/conftest.py``: LLVM's optimisation level changes the last bits of float32 results, so the fixture
+    holds the values of the flags the tests run with; with XLA's default flags both plants agree bit for bit too)."""
+    ref = np.load(DATA / "paper_layout_rollout.npz")
+    for model in ("memory", "quasi_static"):
+        plant = jaxsoft.FourChamberRobot(period_s=0.3, model=model)
+        assert plant.layout == PAPER_LAYOUT and plant.act_dim == 2
+        for robot in ("alpha0", "beta2"):
+            y, state = _rollout(plant, jaxsoft.named_robot(robot), ref["actions"])
+            np.testing.assert_array_equal(y, ref[f"{model}_{robot}_positions"])
+            np.testing.assert_array_equal(np.asarray(state.pressure), ref[f"{model}_{robot}_pressure"])
+
+
+def test_paper_commands_are_the_layouts_pairs_rule():
+    a = jnp.array([0.6, -0.3], jnp.float32)
+    np.testing.assert_array_equal(jaxsoft.chamber_commands(a), PAPER_LAYOUT.commands(a))
+    np.testing.assert_allclose(jaxsoft.chamber_commands(a), [0.0, 0.15, 0.3, 0.0], atol=1e-7)
+    assert ChamberLayout.evenly(4, "pairs") == PAPER_LAYOUT
+
+
+def test_each_rule_maps_minus_one_to_vented_and_one_to_full_pressure():
+    layout = ChamberLayout.evenly(3)
+    np.testing.assert_allclose(layout.commands(jnp.array([-1.0, 0.0, 1.0])), [0.0, 0.25, 0.5], atol=1e-7)
+    np.testing.assert_allclose(layout.commands(jnp.array([-3.0, 2.0, 1.0])), [0.0, 0.5, 0.5], atol=1e-7)  # clipped
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(angles_deg=(0.0, 120.0, 240.0), rule="pairs"), "even number of chambers"),
+    (dict(angles_deg=(0.0, 90.0, 120.0, 270.0), rule="pairs"), "not opposite"),
+    (dict(angles_deg=(), rule="each"), "at least one chamber"),
+    (dict(angles_deg=(0.0, float("nan")), rule="each"), "finite angle"),
+    (dict(angles_deg=(0.0, 180.0), rule="one"), "rule must be one of"),
+    (dict(angles_deg=("a", "b"), rule="each"), "must be numbers"),
+])
+def test_bad_layouts_are_refused_with_the_reason(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        ChamberLayout(**kwargs)
+
+
+def test_parameters_of_another_number_of_chambers_are_refused():
+    plant = PneumaticRobot(layout=ChamberLayout.evenly(3))
+    with pytest.raises(ParameterError, match="'chamber_gain' has 4 chambers.*3 chambers at 0, 120, 240"):
+        plant.init(jaxsoft.named_robot("alpha0"))
+    with pytest.raises(ParameterError, match="layout must be a jaxsoft.ChamberLayout"):
+        PneumaticRobot(layout=(0, 120, 240))
+
+
+def test_three_chamber_arm_bends_away_from_each_pressurised_chamber():
+    layout = ChamberLayout.evenly(3, start_deg=30.0)
+    plant = PneumaticRobot(period_s=0.3, layout=layout, model="quasi_static")
+    params = jaxsoft.nominal_robot(3)._replace(sensor_noise_mm=jnp.float32(0.0), actuation_noise_bar=jnp.float32(0.0))
+    assert plant.act_dim == 3 and plant.obs_dim == 2
+    for i, angle in enumerate(layout.angles_deg):
+        action = -np.ones(3)
+        action[i] = 1.0
+        y, state = _rollout(plant, params, [action] * 15)
+        assert state.pressure.shape == (3,)
+        tip = y[-1]
+        direction = np.degrees(np.arctan2(tip[1], tip[0]))
+        assert abs((direction - (angle + 180.0) + 180.0) % 360.0 - 180.0) < 1.0, (i, tip)
+        assert np.linalg.norm(tip) > 10.0  # mm: the nominal chamber at full pressure bends the body clearly
+    # all three at the same pressure: the moments cancel, the body stays straight
+    y, _ = _rollout(plant, params, [np.ones(3)] * 15)
+    assert np.linalg.norm(y[-1]) < 0.05
+
+
+def test_six_chambers_in_opposite_pairs_take_three_actions():
+    layout = ChamberLayout.evenly(6, "pairs")
+    plant = PneumaticRobot(period_s=0.3, layout=layout)
+    params = jaxsoft.nominal_robot(6)
+    state = plant.init(params)
+    state, y = jax.jit(plant.step)(params, state, jnp.array([0.5, 0.0, -0.5]), jax.random.PRNGKey(0))
+    assert plant.act_dim == 3 and state.pressure.shape == (6,) and y.shape == (2,)
+    np.testing.assert_allclose(layout.commands(jnp.array([0.5, 0.0, -0.5])), [0, 0, 0.25, 0.25, 0, 0], atol=1e-7)
+
+
+def test_a_population_of_three_chamber_robots_vmaps():
+    plant = PneumaticRobot(period_s=0.3, layout=ChamberLayout.evenly(3))
+    around = jaxsoft.nominal_robot(3)
+    pop = jaxsoft.sample_variants(jax.random.PRNGKey(0), 5, around=around)
+    assert pop.chamber_gain.shape == (5, 3) and pop.chamber_volume_ml.shape == (5, 3)
+    states = jax.vmap(plant.init)(pop)
+    keys = jax.random.split(jax.random.PRNGKey(1), 5)
+    states, y = jax.jit(jax.vmap(plant.step, in_axes=(0, 0, None, 0)))(pop, states, jnp.array([1.0, -1.0, -1.0]), keys)
+    assert y.shape == (5, 2) and np.all(np.isfinite(np.asarray(y)))
+    assert float(jnp.std(y[:, 0])) > 0.0  # the robots differ
+
+
+def test_robot_files_keep_the_layout_and_check_its_chambers(tmp_path):
+    layout = ChamberLayout((10.0, 130.0, 250.0), "each")
+    params = jaxsoft.nominal_robot(3)
+    path = tmp_path / "arm.json"
+    save_robot(path, params, name="arm3", layout=layout)
+    rf = load_robot(path)
+    assert rf.layout == layout and rf.params.chamber_gain.shape == (3,)
+    assert rf.plant().act_dim == 3 and rf.plant().layout == layout
+    _, _, _, resolved = jaxsoft.plants.resolve_robot(str(path))
+    assert resolved == layout
+    with pytest.raises(ParameterError, match=r"chamber_gain of shape \(4,\).*3 chambers"):
+        save_robot(tmp_path / "bad.json", jaxsoft.named_robot("alpha0"), layout=layout)
+    doc = json.loads(path.read_text())
+    for mutate, match in ((lambda d: d["chambers"].update(rule="pairs"), "even number of chambers"),
+                          (lambda d: d.update(chambers=[0, 120]), "'chambers': needs 'angles_deg'"),
+                          (lambda d: d["chambers"].update(angles_deg=[0.0, 180.0]),
+                           r"'chamber_gain' must have shape \(2,\)")):
+        bad = json.loads(json.dumps(doc))
+        mutate(bad)
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        with pytest.raises(ParameterError, match=match):
+            load_robot(tmp_path / "bad.json")
+    # a robot file from before layouts (no 'chambers') is the paper's robot
+    old = json.loads(json.dumps(doc))
+    old.pop("chambers")
+    old["params"] = json.loads(json.dumps(jaxsoft.plants._robot_file.params_to_json(jaxsoft.named_robot("alpha0"))))
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert load_robot(tmp_path / "old.json").layout == PAPER_LAYOUT

@@ -81,6 +81,8 @@ def config_from_args(args: argparse.Namespace):
         fields["grad_variants"] = args.grad_variants
     if args.robots is not None:
         fields["robots"] = tuple(r.strip() for r in args.robots.split(",") if r.strip())
+    elif args.plant.lower().endswith(".json"):
+        fields["robots"] = ()  # a robot file's plant: the robot itself, then --variants around it
     if args.weights is not None:
         ws = tuple(float(w) for w in parse_weights(args.weights))
         if 0.0 not in ws:

@@ -4,7 +4,8 @@ natural coordinate, and the observation map from the plant's frame to the record
 Positive parameters are fitted as their logarithm (a step of 0.1 is a 10 % change, whatever the unit); the
 relaxation of the silicone as ``log(1 / relaxed_ratio - 1)`` (the relaxing stiffness over the relaxed one, so
 "no creep" is a value that goes to minus infinity, not a bound); the share of the fast Prony branch as its
-logit; the stiffness asymmetry as itself. The observation map: ``y = offset + scale R(rotation) x`` with ``x``
+logit; each component of the stiffness asymmetry as its inverse hyperbolic tangent (``c = tanh(z)``: inside the
+physical bound ``|c| < 1`` whatever step the solver takes, and ``c`` itself near zero). The observation map: ``y = offset + scale R(rotation) x`` with ``x``
 the plant's tip position (mm), ``scale`` fitted as its logarithm.
 
 Everything else (length, radius, mass, the slip angle, the rig's supply pressure, critical ratio and
@@ -27,7 +28,7 @@ FIT_COORDS: dict[str, tuple[str, str, tuple[int, ...]]] = {
     "chamber_gain": ("chamber_gain", "log", (4,)),
     "bend_stiffness": ("bend_stiffness", "log", ()),
     "stiffening": ("stiffening", "log", ()),
-    "asymmetry": ("asymmetry", "raw", (2,)),
+    "asymmetry": ("asymmetry", "tanh", (2,)),
     "damping": ("damping", "log", ()),
     "relaxing": ("relaxed_ratio", "log_relaxing", ()),
     "prony_fast_share": ("prony_fast_share", "logit", ()),
@@ -88,6 +89,8 @@ def natural_value(name: str, z) -> np.ndarray | jax.Array:
         return jax.nn.sigmoid(-z)
     if coord == "logit":
         return jax.nn.sigmoid(z)
+    if coord == "tanh":
+        return jnp.tanh(z)
     return z
 
 
@@ -110,6 +113,8 @@ def to_fit(params: FourChamberParams, obs: ObservationMap) -> dict:
         elif coord == "logit":
             v = jnp.clip(v, 1e-6, 1 - 1e-6)
             z[name] = jnp.log(v) - jnp.log1p(-v)
+        elif coord == "tanh":
+            z[name] = jnp.arctanh(jnp.clip(v, -1 + 1e-6, 1 - 1e-6))
         else:
             z[name] = v
     return z

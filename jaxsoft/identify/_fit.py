@@ -33,8 +33,9 @@ import numpy as np
 import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
-from .._errors import ConfigError, DatasetError
-from ..plants._pneumatic import MODELS, PAPER_LAYOUT, ChamberLayout, FourChamberParams, FourChamberRobot
+from .._errors import ConfigError, DatasetError, ParameterError
+from ..plants._pneumatic import (MODELS, PAPER_LAYOUT, ChamberLayout, FourChamberParams, FourChamberRobot,
+                                 validate_params)
 from ..plants._robots import _params
 from ._coords import FIT_COORDS, MEMORY_NAMES, ObservationMap, flat_names, from_fit, reported_value, to_fit
 
@@ -250,10 +251,17 @@ def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, mo
     z, steps, ok = solve(z0, args)
     log(f"solver: {int(steps)} steps, {'converged' if bool(ok) else 'stopped at the step limit'}; "
         "Jacobian at the optimum")
+    params, obs = from_fit(z, base)
+    try:
+        validate_params(params)
+    except ParameterError as exc:
+        raise DatasetError(f"the fit left the plant's physical range after {int(steps)} steps ({exc}): the plant "
+                           f"({plant.layout.describe()}, model {model!r}) does not reach these data from the base "
+                           "robot; check the chamber layout (--chambers, --chamber-rule), the units and the "
+                           "alignment of the recording") from None
     flat0, unravel = ravel_pytree(z)
     jac = jax.jit(jax.jacfwd(lambda v: resid(unravel(v), args)))(flat0)
-    r = resid(z, args)
-    params, obs = from_fit(z, base)
+    r = jax.jit(resid)(z, args)
     return FitResult(params=params, observation_map=obs, z=jax.tree_util.tree_map(np.asarray, z),
                      labels=flat_names(z), jacobian=np.asarray(jac, np.float64), residuals=np.asarray(r, np.float64),
                      steps=int(steps), converged=bool(ok)), sim
@@ -287,7 +295,7 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
     coords = {}
     for j, label in enumerate(fit.labels):
         name = label.split("[")[0]
-        log_like = FIT_COORDS[name][1] != "raw"
+        log_like = FIT_COORDS[name][1] not in ("raw", "tanh")
         on_flat = loading[j] > flat_loading
         ident = bool(not on_flat and (not log_like or sd[j] <= 1.0))
         reason = None if ident else ("flat direction of the loss" if on_flat else "std of its log above 1")
@@ -319,6 +327,8 @@ def parameter_table(fit: FitResult, unc: dict) -> dict:
                 sd_nat = value * sd
             elif coord == "logit":
                 sd_nat = value * (1 - value) * sd
+            elif coord == "tanh":
+                sd_nat = (1 - value ** 2) * sd
             else:
                 sd_nat = sd
         else:

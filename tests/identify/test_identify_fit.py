@@ -21,7 +21,7 @@ from jaxsoft.plants._robots import _params, index_params
 _UNFITTED = ("length_m", "radius_m", "mass_kg", "slip_angle_rad", "supply_pressure_bar", "critical_ratio",
              "regulator_band_bar", "volume_compliance", "actuation_noise_bar", "sensor_noise_mm", "chamber_tau_s")
 #: Stated tolerance beside 4 standard deviations: 0.3 on a log- or logit-coordinate (30 %), 0.05 on the asymmetry
-#: and the rotation (rad), 1 mm on the offset.
+#: (its tanh-coordinate, the asymmetry itself near zero) and the rotation (rad), 1 mm on the offset.
 _LOG_TOL, _RAW_TOL = 0.3, 0.05
 
 
@@ -36,7 +36,7 @@ def _misses(doc, z_true, labels):
     out = []
     for label in labels:
         c = doc["parameters"][label]
-        tol = _RAW_TOL if c["coordinate"] == "raw" else _LOG_TOL
+        tol = _RAW_TOL if c["coordinate"] in ("raw", "tanh") else _LOG_TOL
         tol = 1.0 if label.startswith("offset_mm") else tol  # mm
         if abs(c["z"] - z_true[label]) > max(4 * c["sd_z"], tol):
             out.append(f"{label}: fitted {c['z']:.3f}, true {z_true[label]:.3f}, sd {c['sd_z']:.3f}")

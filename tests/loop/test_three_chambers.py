@@ -74,3 +74,16 @@ def test_a_three_action_checkpoint_on_the_papers_plant_is_refused(arm3, capsys):
     assert rc != 0
     assert "3" in capsys.readouterr().err
     assert not (tmp / "refused" / "summary.json").exists()
+
+
+@pytest.mark.slow
+def test_adapt_on_the_robot_file_runs_the_adaptive_hybrid_with_three_actions(arm3):
+    tmp, robot, _, ckpt = arm3
+    out = tmp / "adapt"
+    proc = run_jaxsoft(["adapt", "--quick", "--plant", robot, "--checkpoint", ckpt, "--variants", "1",
+                        "--targets", "30", "--parts", "eval", "--json", "--no-progress", "--out", out])
+    result = json.loads(proc.stdout)
+    assert set(result["per_robot"]) == {"arm3"}  # per named robot: the robot itself (its variants are pooled)
+    assert result["oracle"]["mean"] <= result["best_fixed"]["mean"] + 1e-9  # hindsight can only help
+    assert all(np.isfinite(result[k]["mean"]) for k in ("adaptive", "best_fixed", "lstm"))
+    assert len(result["w_trace"]["w"]) == 30

@@ -147,3 +147,40 @@ def test_robot_files_keep_the_layout_and_check_its_chambers(tmp_path):
     old["params"] = json.loads(json.dumps(jaxsoft.plants._robot_file.params_to_json(jaxsoft.named_robot("alpha0"))))
     (tmp_path / "old.json").write_text(json.dumps(old))
     assert load_robot(tmp_path / "old.json").layout == PAPER_LAYOUT
+
+
+def test_the_least_squares_action_of_a_2x3_matrix_is_the_least_change():
+    """With three actions and two coordinates, Eq. 4 has a line of exact solutions; the damped solve picks the one
+    nearest the previous action (the least-norm solution of the change), as the pseudo-inverse gives it."""
+    from jaxsoft.controllers._kinematics import action_damped
+
+    K = jnp.array([[0.8, -0.4, -0.4], [0.0, 0.7, -0.7]], jnp.float32)
+    target, prev = jnp.array([0.3, -0.2], jnp.float32), jnp.array([0.1, 0.0, -0.2], jnp.float32)
+    a = action_damped(K, target, prev, 1e-3)
+    expected = prev + jnp.linalg.pinv(K) @ (target - K @ prev)
+    # other exact solutions differ along K's null space (1, 1, 1): the least-norm one from zero by 0.033 per entry
+    np.testing.assert_allclose(a, expected, atol=3e-3)
+    np.testing.assert_allclose(K @ a, target, atol=3e-3)
+    assert float(jnp.abs(a - jnp.linalg.pinv(K) @ target).max()) > 0.02
+
+
+@pytest.mark.parametrize("name", ["kinematics", "jacobian", "arx"])
+def test_online_controllers_drive_a_three_action_robot(name):
+    """Each online controller built for 2 coordinates and 3 actions runs the closed loop (one compiled program)
+    and through the host wrapper, with actions of shape (3,) inside [-1, 1]; the kinematics controller alone
+    moves the tip toward a target on the far side of the working space."""
+    plant = PneumaticRobot(period_s=0.3, layout=ChamberLayout.evenly(3))
+    params = jaxsoft.nominal_robot(3)
+    controller, cparams = jaxsoft.build_controller(name, jaxsoft.BuildSpec(pos_scale=15.0, obs_dim=2, act_dim=3))
+    targets = jnp.tile(jnp.array([[-12.0, 5.0]], jnp.float32), (25, 1))
+    result = jax.jit(jaxsoft.closed_loop, static_argnums=(0, 1))(plant, controller, params, cparams, targets,
+                                                                  jax.random.PRNGKey(0))
+    acts = np.asarray(result.actions)
+    assert acts.shape == (25, 3) and np.all(np.abs(acts) <= 1.0) and np.all(np.isfinite(acts))
+    if name == "kinematics":
+        start = np.linalg.norm(np.asarray(result.p0) - np.asarray(targets[0]))
+        assert np.linalg.norm(np.asarray(result.true_positions[-1]) - np.asarray(targets[0])) < 0.5 * start
+    host = jaxsoft.HostController(controller, cparams)
+    host.reset(np.zeros(2, np.float32))
+    a = host(np.array([1.0, -0.5], np.float32), np.array([-12.0, 5.0], np.float32))
+    assert np.shape(a) == (3,) and np.all(np.abs(a) <= 1.0)

@@ -78,6 +78,7 @@ def test_parameters_of_another_number_of_chambers_are_refused():
         PneumaticRobot(layout=(0, 120, 240))
 
 
+@pytest.mark.slow  # compiles the plant of another layout (about 10-20 s)
 def test_three_chamber_arm_bends_away_from_each_pressurised_chamber():
     layout = ChamberLayout.evenly(3, start_deg=30.0)
     plant = PneumaticRobot(period_s=0.3, layout=layout, model="quasi_static")
@@ -97,6 +98,7 @@ def test_three_chamber_arm_bends_away_from_each_pressurised_chamber():
     assert np.linalg.norm(y[-1]) < 0.05
 
 
+@pytest.mark.slow  # compiles the plant of another layout (about 10-20 s)
 def test_six_chambers_in_opposite_pairs_take_three_actions():
     layout = ChamberLayout.evenly(6, "pairs")
     plant = PneumaticRobot(period_s=0.3, layout=layout)
@@ -107,6 +109,7 @@ def test_six_chambers_in_opposite_pairs_take_three_actions():
     np.testing.assert_allclose(layout.commands(jnp.array([0.5, 0.0, -0.5])), [0, 0, 0.25, 0.25, 0, 0], atol=1e-7)
 
 
+@pytest.mark.slow  # compiles the plant of another layout (about 10-20 s)
 def test_a_population_of_three_chamber_robots_vmaps():
     plant = PneumaticRobot(period_s=0.3, layout=ChamberLayout.evenly(3))
     around = jaxsoft.nominal_robot(3)
@@ -164,6 +167,7 @@ def test_the_least_squares_action_of_a_2x3_matrix_is_the_least_change():
     assert float(jnp.abs(a - jnp.linalg.pinv(K) @ target).max()) > 0.02
 
 
+@pytest.mark.slow  # three closed loops of the memory plant compiled
 @pytest.mark.parametrize("name", ["kinematics", "jacobian", "arx"])
 def test_online_controllers_drive_a_three_action_robot(name):
     """Each online controller built for 2 coordinates and 3 actions runs the closed loop (one compiled program)

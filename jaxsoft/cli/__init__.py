@@ -54,8 +54,9 @@ def plant_argument(value: str) -> str:
     """``--plant``: a registered plant name, or a robot file (a path ending in ``.json``, kept as an absolute
     path so that a resumed run finds it from any folder)."""
     from ..plants._registry import plant_names
+    from ..plants._robot_file import is_robot_file
 
-    if value.lower().endswith(".json"):
+    if is_robot_file(value):
         if not os.path.isfile(value):
             raise argparse.ArgumentTypeError(f"robot file {value} does not exist (give jaxsoft identify's "
                                              "twin.json or a registered plant name)")

@@ -64,6 +64,7 @@ def _int(name, value, low=1):
 
 def config_from_args(args: argparse.Namespace):
     """The :class:`~jaxsoft.studies.adapt.AdaptConfig` of the flags (``CLIError`` for bad values)."""
+    from ..plants._robot_file import is_robot_file
     from ..studies.adapt import AdaptConfig
     from ..studies.sweep import parse_weights
 
@@ -81,7 +82,7 @@ def config_from_args(args: argparse.Namespace):
         fields["grad_variants"] = args.grad_variants
     if args.robots is not None:
         fields["robots"] = tuple(r.strip() for r in args.robots.split(",") if r.strip())
-    elif args.plant.lower().endswith(".json"):
+    elif is_robot_file(args.plant):
         fields["robots"] = ()  # a robot file's plant: the robot itself, then --variants around it
     if args.weights is not None:
         ws = tuple(float(w) for w in parse_weights(args.weights))

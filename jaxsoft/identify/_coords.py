@@ -5,8 +5,8 @@ Positive parameters are fitted as their logarithm (a step of 0.1 is a 10 % chang
 relaxation of the silicone as ``log(1 / relaxed_ratio - 1)`` (the relaxing stiffness over the relaxed one, so
 "no creep" is a value that goes to minus infinity, not a bound); the share of the fast Prony branch as its
 logit; each component of the stiffness asymmetry as its inverse hyperbolic tangent (``c = tanh(z)``: inside the
-physical bound ``|c| < 1`` whatever step the solver takes, and ``c`` itself near zero). The observation map: ``y = offset + scale R(rotation) x`` with ``x``
-the plant's tip position (mm), ``scale`` fitted as its logarithm.
+physical bound ``|c| < 1`` whatever step the solver takes, and ``c`` itself near zero). The observation map:
+``y = offset + scale R(rotation) x`` with ``x`` the plant's tip position (mm), ``scale`` fitted as its logarithm.
 
 Everything else (length, radius, mass, the slip angle, the rig's supply pressure, critical ratio and
 regulator band, the volume compliance, the noise levels) stays at the base robot's value: the tip position's

@@ -12,9 +12,13 @@ for positive parameters), its Jacobian by forward-mode autodiff through the ODE 
 
 At the optimum, the residual Jacobian ``J`` (residuals x fit coordinates) gives
 
-* the **flat directions**: right singular vectors whose singular value is below ``flat_rtol`` times the
-  largest; a coordinate whose squared loading on the flat directions exceeds ``flat_loading`` (0.1) is **not identifiable**
-  from these data and is reported as such, not as a result;
+* the **flat directions**: right singular vectors of the column-scaled Jacobian ``J D^-1`` (``D`` the columns'
+  norms, so that one very sensitive coordinate does not make every other one look flat: the test is of
+  collinearity, not of scale) whose singular value is below ``flat_rtol`` times the largest, and every
+  coordinate whose column is numerically zero (it moves no residual; a small but real column gives a large
+  standard deviation instead, flagged below); a coordinate
+  whose squared loading on the flat directions exceeds ``flat_loading`` (0.1) is **not identifiable** from
+  these data and is reported as such, not as a result;
 * the **uncertainty** of the others: the Gauss-Newton covariance ``sigma^2 (J^T J)^+`` restricted to the
   non-flat directions (through the SVD, no inverse), ``sigma^2`` the residuals' variance per degree of freedom.
   A log-coordinate whose standard deviation exceeds 1 (a factor e) is reported as poorly determined.
@@ -283,13 +287,24 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
     sigma2 = float(r @ r) / dof
     if not np.all(np.isfinite(J)):
         raise DatasetError("the residual Jacobian at the optimum is not finite; the fit diverged")
-    _, s, vt = np.linalg.svd(J, full_matrices=False)
+    norms = np.linalg.norm(J, axis=0)
+    dead = norms <= 1e-9 * (float(norms.max()) if norms.size and norms.max() > 0 else 1.0)  # numerically zero
+    scale = np.where(dead, 1.0, norms)
+    Js = np.where(dead[None, :], 0.0, J / scale)  # columns of norm 1, a coordinate that moves nothing zero
+    _, s, vt = np.linalg.svd(Js, full_matrices=False)
     smax = float(s[0]) if s.size and s[0] > 0 else 1.0
     rel = s / smax
     flat = rel < flat_rtol
-    loading = np.sum(vt[flat] ** 2, axis=0)
+    # a flat direction of the scaled coordinates is D^-1 v in the fit coordinates: the loadings are the diagonal of
+    # the projector onto those directions there (orthonormalised), so a coordinate's share of a flat direction
+    # does not depend on how sensitive the residuals are to it
+    flat_z = vt[flat].T / scale[:, None]
+    q = np.linalg.qr(flat_z)[0] if flat.any() else np.zeros((m, 0))
+    loading = np.where(dead, 1.0, np.sum(q ** 2, axis=1))
     keep = ~flat
-    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep] * sigma2 if keep.any() else np.zeros((m, m))
+    # the Gauss-Newton covariance of the scaled coordinates, back to the fit coordinates: D^-1 C D^-1
+    cov_s = (vt[keep].T / s[keep] ** 2) @ vt[keep] * sigma2 if keep.any() else np.zeros((m, m))
+    cov = cov_s / scale[:, None] / scale[None, :]
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     zflat = np.concatenate([np.ravel(fit.z[k]) for k in sorted(fit.z)])
     coords = {}
@@ -303,9 +318,11 @@ def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> 
                          "flat_loading": float(loading[j]), "identifiable": ident, "reason": reason}
     directions = []
     for i in np.flatnonzero(flat):
-        top = np.argsort(-np.abs(vt[i]))[:4]
+        v = vt[i] / scale
+        v = v / np.linalg.norm(v)  # the direction in the fit coordinates
+        top = np.argsort(-np.abs(v))[:4]
         directions.append({"relative_singular_value": float(rel[i]),
-                           "loadings": {fit.labels[j]: float(vt[i, j]) for j in top if abs(vt[i, j]) > 0.1}})
+                           "loadings": {fit.labels[j]: float(v[j]) for j in top if abs(v[j]) > 0.1}})
     return {"sigma_mm": float(np.sqrt(sigma2)), "n_residuals": int(n), "n_coordinates": int(m),
             "covariance_z": cov.tolist(), "labels": list(fit.labels),
             "singular_values": rel.tolist(), "flat_rtol": float(flat_rtol), "flat_directions": directions,

@@ -1,6 +1,7 @@
 """identify's fast checks: bad inputs raise specific errors before any compilation, the fit's coordinates
 round-trip, the uncertainty on a known Jacobian, robot files, and sample_variants(around=)."""
 
+import dataclasses
 import json
 
 import jax
@@ -116,6 +117,27 @@ def test_uncertainty_flags_a_flat_direction_and_matches_gauss_newton():
     ref = np.sqrt(sigma2 * np.linalg.solve(Jr.T @ Jr, np.eye(2))[0, 0])
     assert c["damping"]["sd_z"] == pytest.approx(ref, rel=0.05)
     assert unc["sigma_mm"] == pytest.approx(np.sqrt(sigma2))
+
+
+def test_one_very_sensitive_coordinate_does_not_make_the_others_flat():
+    """The SoRoLEX fit's defect: with the damping's column 1e5 times the others' norm, the unscaled singular values
+    of every other coordinate fell below 1e-3 of the largest. On the column-scaled Jacobian only true collinearity
+    is flat, and each coordinate keeps its own Gauss-Newton sd (the scaling is undone in the covariance)."""
+    rng = np.random.default_rng(2)
+    J = rng.normal(size=(400, 3))
+    J[:, 0] *= 1e5
+    r = rng.normal(scale=0.5, size=400)
+    fit = FitResult(params=None, observation_map=None, z={"damping": np.zeros(()), "prony_tau_s": np.zeros(2)},
+                    labels=["damping", "prony_tau_s[0]", "prony_tau_s[1]"], jacobian=J, residuals=r, steps=1,
+                    converged=True)
+    unc = uncertainty(fit, 1e-3)
+    assert not unc["flat_directions"] and all(c["identifiable"] for c in unc["coordinates"].values())
+    ref = np.sqrt(np.diag(r @ r / (400 - 3) * np.linalg.inv(J.T @ J)))
+    got = [unc["coordinates"][k]["sd_z"] for k in ("damping", "prony_tau_s[0]", "prony_tau_s[1]")]
+    np.testing.assert_allclose(got, ref, rtol=1e-6)
+    J[:, 2] = 0.0  # a coordinate that moves no residual is flat
+    unc = uncertainty(dataclasses.replace(fit, jacobian=J), 1e-3)
+    assert not unc["coordinates"]["prony_tau_s[1]"]["identifiable"] and unc["coordinates"]["damping"]["identifiable"]
 
 
 def test_robot_file_round_trip_and_errors(tmp_path):

@@ -1,4 +1,5 @@
-"""``identify``: fit the pneumatic plant (the paper's four chambers, or any :class:`~jaxsoft.ChamberLayout`) to a dataset, report what the data can and cannot inform, and
+"""``identify``: fit the pneumatic plant (the paper's four chambers, or any :class:`~jaxsoft.ChamberLayout`) to a
+dataset, report what the data can and cannot inform, and
 compare the twin's held-out predictions with baselines fitted on the same split.
 
 Held-out figures, each the mean of ``100 |error| / side`` over the held-out periods, ``side`` the largest span

@@ -43,11 +43,10 @@ def _four_chamber_robots(config: PopulationSpec) -> Population:
             names += list(config.robots)
         else:  # robot files (jaxsoft identify's twin.json) beside named robots
             resolved = [resolve_robot(r) for r in config.robots]
-            other = [r for r, (_, _, _, layout) in zip(config.robots, resolved) if layout != PAPER_LAYOUT]
-            if other:
-                raise ConfigError(f"robot file {other[0]} has another chamber layout than the paper's four "
-                                  f"chambers ({resolved[config.robots.index(other[0])][3].describe()}); run it as "
-                                  f"its own plant: --plant {other[0]}")
+            for r, (_, _, _, layout) in zip(config.robots, resolved):
+                if layout != PAPER_LAYOUT:
+                    raise ConfigError(f"robot file {r} has another chamber layout than the paper's four chambers "
+                                      f"({layout.describe()}); run it as its own plant: --plant {r}")
             parts.append(stack_params([params for _, params, _, _ in resolved]))
             names += [name for name, _, _, _ in resolved]
         groups += [n.rstrip("0123456789") for n in names[-len(config.robots):]]

@@ -188,3 +188,13 @@ def test_online_controllers_drive_a_three_action_robot(name):
     host.reset(np.zeros(2, np.float32))
     a = host(np.array([1.0, -0.5], np.float32), np.array([-12.0, 5.0], np.float32))
     assert np.shape(a) == (3,) and np.all(np.abs(a) <= 1.0)
+
+
+def test_a_robot_file_of_another_layout_is_refused_among_the_papers_robots(tmp_path):
+    from jaxsoft._errors import ConfigError
+    from jaxsoft.plants import PopulationSpec, plant_entry
+
+    path = tmp_path / "arm3.json"
+    save_robot(path, jaxsoft.nominal_robot(3), name="arm3", layout=ChamberLayout.evenly(3))
+    with pytest.raises(ConfigError, match=r"another chamber layout .*3 chambers at 0, 120, 240.*--plant .*arm3.json"):
+        plant_entry("four_chamber").population(PopulationSpec(robots=("alpha0", str(path))))

@@ -85,6 +85,7 @@ nav:
       - Sweep a population: how-to/sweep.md
       - Your own plant: how-to/own-plant.md
       - A rig's recording to a twin: real_robots.md
+      - Interchangeability over a population: interchange.md
       - The rig: how-to/rig.md
   - Concepts:
       - The plants: concepts/model.md

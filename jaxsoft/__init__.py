@@ -50,6 +50,12 @@ from .learn import load_dataset as load_dataset
 from .learn import save_checkpoint as save_checkpoint
 from .learn import save_dataset as save_dataset
 from .learn import train_lstm as train_lstm
+from .learn import PopulationTrainResult as PopulationTrainResult
+from .learn import load_population_checkpoint as load_population_checkpoint
+from .learn import population_member as population_member
+from .learn import save_population_checkpoint as save_population_checkpoint
+from .learn import stack_segments as stack_segments
+from .learn import train_population as train_population
 from .loop import ClosedLoopResult as ClosedLoopResult
 from .loop import closed_loop as closed_loop
 from .loop import closed_loop_batch as closed_loop_batch
@@ -106,6 +112,8 @@ from .studies.reproduce import reproduce as reproduce
 from .studies._sim_study import run_sim_study as run_sim_study
 from .studies.sweep import SweepConfig as SweepConfig
 from .studies.sweep import run_sweep as run_sweep
+from .studies.interchange import InterchangeConfig as InterchangeConfig
+from .studies.interchange import run_interchange as run_interchange
 
 __version__ = "0.1.0"
 from .recordings import ImportSpec as ImportSpec

@@ -32,7 +32,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     ref = json.loads((sweep / "summary.json").read_text())
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
     assert got["elastica_study"] is None and got["streaming"] is None  # neither study in a sweep folder
-    assert got["identify"] is None and got["memory_fingerprints"] is None
+    assert got["identify"] is None and got["memory_fingerprints"] is None and got["interchange"] is None
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -83,12 +83,35 @@ def _fake_reproduce(out: Path) -> None:
     (out / "quasi_static" / "stages" / "calibration.json").write_text(
         json.dumps({"stage": "calibration", "result": cal("quasi_static", 0.9, 0.01)}))
     (out / "calibration_memory.json").write_text(json.dumps(cal("memory", 0.8, 0.1)))  # jaxsoft calibrate --json
+    _fake_interchange(out / "interchange")
+
+
+def _fake_interchange(folder: Path) -> dict:
+    """An interchange study's products (written by the study's own writer) from made-up errors of 5 robots."""
+    from jaxsoft.studies.interchange import write_outputs
+
+    rng = np.random.default_rng(0)
+    names = ["hybrid w=0.1 (source LSTM)", "K alone", "own LSTM", "own hybrid w=0.1"]
+    robots = [{"id": i, "robot": f"variant{i}", "distance": float(i) / 2,
+               "errors": {n: {t: [float(rng.uniform(1, 4))] for t in ("A", "B")} for n in names}} for i in range(5)]
+    raw = {"config": {"trajectories": ["A", "B"], "samples": 100, "lstm": "1-3-8-0.1", "trials": 1, "n_targets": 10},
+           "shared": names[:2], "specific": names[2:], "robots": robots, "source": "alpha0", "plant": "four_chamber",
+           "plant_description": "test plant", "time": {}, "shared_networks": {}}
+    folder.mkdir(parents=True)
+    return write_outputs(raw, str(folder), plot=False)
 
 
 @pytest.mark.slow
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=7)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=8)
+    ref = json.loads((tmp_path / "repro" / "interchange" / "interchange.json").read_text())["summary"]
+    for name, stats in got["interchange"].items():
+        want = ref["per_controller"][name]["ratio_best"]["A+B"]
+        # robots.csv carries the errors to 4 decimals
+        assert stats == {k: pytest.approx(want[k], rel=1e-4) for k in ("median", "p95", "share_le_1.5")}, name
+    assert set(got["interchange"]) == {"hybrid w=0.1 (source LSTM)", "K alone"}
+    assert (tmp_path / "fig" / "interchange.png").stat().st_size > 5000
     assert got["memory_fingerprints"] == {
         "line": {"share_lag0": 0.13, "share_lags_0_3": 0.5, "share_beyond": 0.25, "cubic_residual_pct": 9.0},
         "quasi_static": {"share_lag0": 0.9, "share_lags_0_3": 0.5, "share_beyond": 0.01, "cubic_residual_pct": 9.0},

@@ -43,6 +43,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "import": ("jaxsoft.cli.import_recording", "import a rig's recording (CSV or .npz) into jaxsoft datasets"),
     "fingerprint": ("jaxsoft.cli.fingerprint", "the memory of a dataset: FIR shares per lag, cubic-map residual, ARX errors"),
     "identify": ("jaxsoft.cli.identify", "fit the plant's physical parameters to a dataset: a digital twin and its report"),
+    "interchange": ("jaxsoft.cli.interchange", "interchangeability ratio of shared controllers against robot-specific ones"),
 }
 
 

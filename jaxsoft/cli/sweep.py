@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"registered plant ({', '.join(plant_names())}; default four_chamber) or a robot file "
                              "(jaxsoft identify's twin.json): its own plant and working space, the robot and "
                              "--variants around it")
+    parser.add_argument("--robot", type=plant_argument, default=None, metavar="ROBOT.json",
+                        help="a robot file (jaxsoft identify's twin.json): the sweep on that robot and --variants "
+                             "robots of its mold (the same as --plant ROBOT.json)")
     from ..studies.sweep._config import sweep_controllers
 
     parser.add_argument("--controller", choices=sweep_controllers(), default="hybrid",
@@ -88,6 +91,15 @@ def config_from_args(args: argparse.Namespace):
     from ..plants._registry import plant_entry
     from ..studies.sweep import SweepConfig, file_sha256, parse_values, parse_weights
 
+    if args.robot is not None:
+        from ..plants._robot_file import is_robot_file
+
+        if not is_robot_file(args.robot):
+            raise ConfigError(f"--robot takes a robot file (a path ending in .json), got {args.robot!r}; a registered "
+                              "plant is --plant NAME")
+        if args.plant != "four_chamber":
+            raise ConfigError(f"--robot {args.robot} and --plant {args.plant}: give one of them")
+        args.plant = args.robot
     entry = plant_entry(args.plant)
     arm = args.plant == "arm"  # --E-pa / --nu are the arm's flags
     from ..controllers._registry import controller_entry

@@ -31,7 +31,8 @@ from .._errors import CheckpointError, ConfigError
 from .._io import atomic_write_bytes
 from ..controllers._lstm import LSTMConfig, LSTMParams, Normalisation, init_lstm_params
 
-__all__ = ["save_checkpoint", "load_checkpoint", "CHECKPOINT_FORMAT"]
+__all__ = ["save_checkpoint", "load_checkpoint", "CHECKPOINT_FORMAT", "save_population_checkpoint",
+           "load_population_checkpoint", "POPULATION_FORMAT"]
 
 CHECKPOINT_FORMAT = "jaxsoft-lstm-checkpoint"
 _VERSION = 1
@@ -54,10 +55,13 @@ def save_checkpoint(path: str | os.PathLike, config: LSTMConfig, params: LSTMPar
     Returns:
         The path written.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
-        "format": CHECKPOINT_FORMAT,
+    return _write(path, _payload(CHECKPOINT_FORMAT, config, params, extra=json.dumps(extra or {})))
+
+
+def _payload(fmt: str, config: LSTMConfig, params: LSTMParams, **fields) -> dict:
+    """The file's dict: format, versions, configuration, weights and normalisation, then ``fields``."""
+    return {
+        "format": fmt,
         "format_version": _VERSION,
         "package_version": package_version(),
         "config": json.dumps(config.to_dict()),
@@ -65,10 +69,14 @@ def save_checkpoint(path: str | os.PathLike, config: LSTMConfig, params: LSTMPar
             "variables": serialization.to_state_dict(_to_numpy_tree(params.variables)),
             "norm": {k: np.asarray(v) for k, v in params.norm._asdict().items()},
         },
-        "extra": json.dumps(extra or {}),
+        **fields,
     }
-    data = serialization.msgpack_serialize(payload)
-    return atomic_write_bytes(path, data)
+
+
+def _write(path, payload: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_bytes(path, serialization.msgpack_serialize(payload))
 
 
 def _shapes(tree) -> dict:
@@ -161,3 +169,98 @@ def load_checkpoint(
     variables = jax.tree_util.tree_map(jnp.asarray, variables)
     norm = Normalisation(**{k: jnp.asarray(norm_raw[k]) for k in norm_fields})
     return config, LSTMParams(variables=variables, norm=norm), extra
+
+
+POPULATION_FORMAT = "jaxsoft-network-population"
+
+
+def save_population_checkpoint(path: str | os.PathLike, config: LSTMConfig, params: LSTMParams,
+                               index: list[dict], extra: dict | None = None) -> Path:
+    """Write ``N`` networks of one configuration as one stacked file (atomically).
+
+    Layout: as :func:`save_checkpoint`'s, with ``format`` ``"jaxsoft-network-population"``, every array of
+    ``params`` carrying a leading model axis ``N``, and ``index``: JSON text of a list of ``N`` dicts, one per
+    model in axis order (which robot it belongs to, its seed, its errors, ...).
+
+    Args:
+        path: output file (``.msgpack``; parent folders are created).
+        config: the networks' configuration.
+        params: stacked ``LSTMParams`` (e.g. :class:`~jaxsoft.learn._train_population.PopulationTrainResult`'s).
+        index: one JSON-serialisable dict per model.
+        extra: anything else, JSON-serialisable.
+
+    Raises:
+        ConfigError: ``index`` does not hold one entry per model.
+    """
+    leaves = jax.tree_util.tree_leaves(params)
+    n = {int(np.shape(leaf)[0]) if np.ndim(leaf) else -1 for leaf in leaves}
+    if len(n) != 1 or n.pop() != len(index):
+        raise ConfigError(f"a population checkpoint needs one index entry per model: {len(index)} entries for "
+                          f"leading axes {sorted({np.shape(leaf)[:1] for leaf in leaves})}")
+    return _write(path, _payload(POPULATION_FORMAT, config, params, index=json.dumps(list(index)),
+                                 extra=json.dumps(extra or {})))
+
+
+def load_population_checkpoint(path: str | os.PathLike) -> tuple[LSTMConfig, LSTMParams, list[dict], dict]:
+    """Read a file written by :func:`save_population_checkpoint`.
+
+    Returns:
+        ``(config, params, index, extra)``: the configuration, the stacked ``LSTMParams`` (leading axis
+        ``N``), the ``N`` index entries and the extra dict;
+        :func:`~jaxsoft.learn._train_population.population_member` takes one model out.
+
+    Raises:
+        CheckpointError: missing or corrupt file, another format (a single network's checkpoint is named as
+            such), an index whose length differs from the models', or arrays whose shapes do not match the
+            configuration.
+    """
+    where = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"{where}: cannot read population checkpoint ({exc.strerror or exc})") from exc
+    try:
+        payload = serialization.msgpack_restore(raw)
+    except Exception as exc:  # msgpack raises several unrelated types on corrupt input
+        raise CheckpointError(f"{where}: corrupt population checkpoint, not a msgpack file "
+                              f"({type(exc).__name__}: {exc})") from exc
+    if isinstance(payload, dict) and payload.get("format") == CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{where}: a single network's checkpoint, not a population; load it with "
+                              "jaxsoft.load_checkpoint")
+    if not isinstance(payload, dict) or payload.get("format") != POPULATION_FORMAT:
+        raise CheckpointError(f"{where}: not a jaxsoft population checkpoint (format field missing or wrong)")
+    if payload.get("format_version") != _VERSION:
+        raise CheckpointError(f"{where}: unsupported format_version {payload.get('format_version')!r}")
+    for key in ("config", "params", "index", "extra"):
+        if key not in payload:
+            raise CheckpointError(f"{where}: corrupt population checkpoint, missing '{key}'")
+    try:
+        config = LSTMConfig.from_dict(json.loads(payload["config"]))
+        index = json.loads(payload["index"])
+        extra = json.loads(payload["extra"])
+    except (json.JSONDecodeError, TypeError, ConfigError) as exc:
+        raise CheckpointError(f"{where}: corrupt population checkpoint config or index ({exc})") from exc
+    if not isinstance(index, list):
+        raise CheckpointError(f"{where}: the index must be a list, got {type(index).__name__}")
+    n = len(index)
+    stored = payload["params"]
+    if not isinstance(stored, dict) or set(stored) != {"variables", "norm"}:
+        raise CheckpointError(f"{where}: corrupt population checkpoint, 'params' must hold 'variables' and 'norm'")
+    template = jax.eval_shape(lambda: init_lstm_params(config, jax.random.PRNGKey(0)))
+    want = {k: ((n,) + shape, dtype) for k, (shape, dtype) in _shapes(serialization.to_state_dict(template.variables)).items()}
+    got = _shapes(stored["variables"])
+    if want != got:
+        wrong = sorted(k for k in set(want) | set(got) if want.get(k) != got.get(k))
+        raise CheckpointError(f"{where}: weights do not match {n} models of config {config.label}: "
+                              + ", ".join(f"{k}: {got.get(k)} vs {want.get(k)}" for k in wrong[:5]))
+    dims = {"pos_mean": config.obs_dim, "pos_std": config.obs_dim, "act_mean": config.act_dim, "act_std": config.act_dim}
+    norm_raw = stored["norm"]
+    if not isinstance(norm_raw, dict) or set(norm_raw) != set(Normalisation._fields):
+        raise CheckpointError(f"{where}: corrupt normalisation; fields must be {list(Normalisation._fields)}")
+    for name in Normalisation._fields:
+        if np.shape(norm_raw[name]) != (n, dims[name]):
+            raise CheckpointError(f"{where}: normalisation '{name}' has shape {np.shape(norm_raw[name])}, expected "
+                                  f"({n}, {dims[name]})")
+    variables = jax.tree_util.tree_map(jnp.asarray, serialization.from_state_dict(template.variables, stored["variables"]))
+    norm = Normalisation(**{k: jnp.asarray(norm_raw[k]) for k in Normalisation._fields})
+    return config, LSTMParams(variables=variables, norm=norm), index, extra

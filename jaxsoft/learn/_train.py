@@ -123,9 +123,12 @@ def _over_models(fn, in_axes, n_models: int):
 
 
 @functools.lru_cache(maxsize=16)
-def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int, n_models: int = 1):
+def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int, n_models: int = 1,
+               data_per_model: bool = False):
     """Compiled epoch and validation functions over a leading model axis of ``n_models``; cached so that a
-    second training run of the same shapes does not recompile."""
+    second training run of the same shapes does not recompile. ``data_per_model``: the data arrays carry the
+    model axis too (each model its own dataset, :mod:`._train_population`); otherwise every model trains on
+    the same data."""
     net = _net(config)
     tx = optax.adam(lr)
 
@@ -152,9 +155,9 @@ def _build_fns(config: LSTMConfig, lr: float, batch_size: int, n_batches: int, n
     def val_loss(variables, x, y):
         return jnp.mean((_predict(config, variables, x) - y) ** 2)
 
-    models = (0, 0, 0, 0, None, None)
-    epoch_m = jax.jit(_over_models(epoch, models, n_models))
-    val_m = jax.jit(_over_models(val_loss, (0, None, None), n_models))
+    data = 0 if data_per_model else None
+    epoch_m = jax.jit(_over_models(epoch, (0, 0, 0, 0, data, data), n_models))
+    val_m = jax.jit(_over_models(val_loss, (0, data, data), n_models))
     return tx, epoch_m, val_m
 
 
@@ -172,11 +175,12 @@ def _select(take_new, new, old):
 
 
 @functools.lru_cache(maxsize=16)
-def _error_fn(config: LSTMConfig, n_models: int = 1):
+def _error_fn(config: LSTMConfig, n_models: int = 1, data_per_model: bool = False):
     def err(variables_m, x, a, norm):
         return _error_pct(_predict(config, variables_m, x), a, norm)
 
-    return jax.jit(_over_models(err, (0, None, None, None), n_models))
+    data = 0 if data_per_model else None
+    return jax.jit(_over_models(err, (0, data, data, data), n_models))
 
 
 def train_lstm_group(

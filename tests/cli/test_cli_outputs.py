@@ -65,6 +65,7 @@ OUTPUT_FLAGS = {
                           "--position-unit", "mm", "--positions-after-actions"],
     ("fingerprint", "--out"): ["fingerprint", "{data}", "--out", "{}"],
     ("identify", "--out"): ["identify", "--data", "{data}", "--out", "{}"],
+    ("interchange", "--out"): ["interchange", "--quick", "--out", "{}"],
 }
 _NPZ_ONLY = {"collect", "import"}  # their --out must name a .npz file (another name: its own one-line refusal)
 # Commands whose message does not yet say what to give instead (their own OSError text, still one line).
@@ -166,3 +167,29 @@ def test_elastica_study_rejects_bad_flags_by_name(capsys, monkeypatch):
     monkeypatch.setattr(_elastica_study, "elastica_available", lambda: False)
     assert main(["elastica-study", "--quick"]) == 2
     assert 'pip install "jaxsoft[elastica]"' in capsys.readouterr().err
+
+
+def test_sweep_robot_names_a_robot_file_as_plant_does(tmp_path, capsys):
+    """``jaxsoft sweep --robot twin.json`` is ``--plant twin.json``; a registered plant there, or both flags,
+    are refused by name."""
+    import argparse
+
+    import jaxsoft
+    from jaxsoft.cli import sweep
+
+    robot = tmp_path / "twin.json"
+    jaxsoft.save_robot(robot, jaxsoft.named_robot("alpha0"), name="twin",
+                       workspace={"side": 60.0, "centre": [0.0, 0.0]})
+
+    def config(*argv):
+        parser = argparse.ArgumentParser()
+        sweep.add_arguments(parser)
+        return sweep.config_from_args(parser.parse_args(["--out", str(tmp_path / "o"), "--random-init", "1-2-4",
+                                                         *argv]))
+
+    assert config("--robot", str(robot)) == config("--plant", str(robot))
+    assert config("--robot", str(robot)).plant == str(robot)
+    with pytest.raises(jaxsoft.ConfigError, match="give one of them"):
+        config("--robot", str(robot), "--plant", "arm")
+    assert main(["sweep", "--robot", "arm", "--out", str(tmp_path / "o")]) == 2
+    assert "robot file" in capsys.readouterr().err

@@ -55,6 +55,8 @@ def test_quick_results_json_layout(quick_run):
     assert r["beyond"]["controllers"] == {"available": False, "reason": "not run in --quick (minutes of work): run "
                                                                         "`jaxsoft controllers --quick`"}
     assert r["beyond"]["adaptive"]["available"] is False and "jaxsoft adapt --quick" in r["beyond"]["adaptive"]["reason"]
+    assert r["beyond"]["interchange"] == {"available": False, "reason": "not run in --quick (minutes of work): run "
+                                                                        "`jaxsoft interchange --quick`"}
     assert r["elastica_study"] == {"available": False, "reason": "not run in --quick (minutes of work): run "
                                                                  "`jaxsoft elastica-study --quick`"}
     for model in r["plant_models"]:
@@ -125,9 +127,9 @@ def test_second_run_uses_the_cache(quick_run, capsys):
     capsys.readouterr()
     assert main(["reproduce", *QUICK_ARGS, "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    # 11 stages of the memory plant, 8 of the other (all but sim_study, elastica_study and adapt); no stage
-    # recomputed (no timing: a noisy machine)
-    assert err.count("cached") == 19 and "running" not in err
+    # 12 stages of the memory plant, 8 of the other (all but sim_study, elastica_study, adapt and
+    # interchange); no stage recomputed (no timing: a noisy machine)
+    assert err.count("cached") == 20 and "running" not in err
     assert {p.name: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")} == before
 
 
@@ -137,7 +139,7 @@ def test_default_is_the_paper_on_the_default_plant():
 
     assert ReproduceConfig().plant_models == ("line",) == ReproduceConfig.quick_config().plant_models
     assert select_stages(None, False) == PAPER_STAGES
-    assert set(STAGES) - set(PAPER_STAGES) == {"controllers", "adapt", "elastica_study"}
+    assert set(STAGES) - set(PAPER_STAGES) == {"controllers", "adapt", "elastica_study", "interchange"}
     assert select_stages(None, True) == STAGES and select_stages("table2, table4", False) == ("table2", "table4")
     assert parse_plant_models("memory,quasi_static") == ("memory", "quasi_static")
     for bad in ("memory,memory", "elastic", ""):
@@ -156,7 +158,7 @@ def test_quick_default_names_what_it_did_not_run(quick_run, tmp_path):
     assert r["plant_models"] == ["line"]
     st = r["stage_times_s"]["fig5b"]
     assert st["wall_s"] > 0 and st["cpu_s"] > 0 and st["cached"] is False
-    assert set(r["not_run"]) == {"controllers", "adapt", "elastica_study", "plant_models"}
+    assert set(r["not_run"]) == {"controllers", "adapt", "elastica_study", "interchange", "plant_models"}
     assert "--beyond" in r["not_run"]["controllers"] and "quasi_static" in r["not_run"]["plant_models"]
     assert "## Not run in this invocation" in (tmp_path / "report.md").read_text()
 
@@ -179,7 +181,7 @@ def test_interrupted_run_recomputes_only_missing_stages(quick_run, capsys):
     capsys.readouterr()
     assert main(["reproduce", *QUICK_ARGS, "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("cached") == 18 and "table4: running" in err  # 19 stages (11 + 8), table4 recomputed
+    assert err.count("cached") == 19 and "table4: running" in err  # 20 stages (12 + 8), table4 recomputed
     new = json.loads((out / "stages" / "table4.json").read_text())["result"]["table"]
     assert new == old  # same seeds, same numbers
 

@@ -67,6 +67,7 @@ from ._stages import (
     _stage_controllers,
     _stage_fig5b,
     _stage_elastica_study,
+    _stage_interchange,
     _stage_sim_study,
     _stage_table1,
     _stage_train,
@@ -84,6 +85,7 @@ STUDY_STAGES = {
     "elastica_study": ("elastica_study",),
     "controllers": ("collect", "train", "controllers"),
     "adapt": ("collect", "train", "adapt"),
+    "interchange": ("interchange",),
 }
 
 _STAGE_FNS = {
@@ -98,6 +100,7 @@ _STAGE_FNS = {
     "elastica_study": _stage_elastica_study,
     "controllers": _stage_controllers,
     "adapt": _stage_adapt,
+    "interchange": _stage_interchange,
 }
 
 

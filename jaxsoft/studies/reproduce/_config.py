@@ -13,21 +13,24 @@ from .._paper import BETAS as BETAS
 from .._paper import SWITCH_STEPS as SWITCH_STEPS
 
 STAGES = ("collect", "train", "fig5b", "table1", "table2", "table3", "table4", "sim_study", "elastica_study",
-          "controllers", "adapt")
+          "controllers", "adapt", "interchange")
 #: Stages of the 1-DOF arm (no four-chamber plant model).
 ARM_STAGES = ("sim_study", "elastica_study")
 #: Stages beyond the paper: not in ``--quick`` (their own commands, ``jaxsoft controllers --quick`` and
-#: ``jaxsoft adapt --quick``, have quick modes).
-BEYOND_STAGES = ("controllers", "adapt")
+#: ``jaxsoft adapt --quick``, ``jaxsoft interchange --quick``, have quick modes).
+BEYOND_STAGES = ("controllers", "adapt", "interchange")
 #: The paper's experiments: what ``jaxsoft reproduce`` runs unless ``--beyond`` asks for the rest.
 PAPER_STAGES = tuple(s for s in STAGES if s not in BEYOND_STAGES + ("elastica_study",))
 #: The command that runs each stage beyond the paper's experiments (the report names it when it did not run).
 BEYOND_COMMANDS = {"controllers": "jaxsoft reproduce --beyond (or jaxsoft controllers)",
                    "adapt": "jaxsoft reproduce --beyond (or jaxsoft adapt)",
+                   "interchange": "jaxsoft reproduce --beyond (or jaxsoft interchange)",
                    "elastica_study": 'pip install -e ".[elastica]" && jaxsoft reproduce --beyond '
                                      "(or jaxsoft elastica-study)"}
-#: Stages run on the main plant model only: the arm's studies (no plant model) and the adaptive study. ``controllers`` runs on every model, each with that model's dataset and LSTM.
-MAIN_MODEL_ONLY_STAGES = ARM_STAGES + ("adapt",)
+#: Stages run on the main plant model only: the arm's studies (no plant model), the adaptive study and the
+#: interchange study (``jaxsoft interchange --plant-model M`` for another). ``controllers`` runs on every
+#: model, each with that model's dataset and LSTM.
+MAIN_MODEL_ONLY_STAGES = ARM_STAGES + ("adapt", "interchange")
 
 
 #: The paper's figures (percent of the working space; Fig. 5B in mm).

@@ -98,6 +98,10 @@ def _beyond_json(stages: dict, by_model: dict | None = None) -> dict:
     if ad:
         out["adaptive"] = beyond_summary(ad) if ad.get("available") else {"available": False,
                                                                           "reason": ad.get("reason")}
+    ic = stages.get("interchange")
+    if ic:
+        out["interchange"] = ({"config": ic["raw"]["config"], "plant": ic["raw"]["plant"], **ic["summary"]}
+                              if ic.get("available") else {"available": False, "reason": ic.get("reason")})
     return out
 
 
@@ -445,9 +449,11 @@ def _section_beyond(stages: dict, by_model: dict | None = None) -> list[str]:
     from .._controllers_report import format_controllers_report
     from ..adapt import beyond_markdown
 
+    from ..interchange import interchange_markdown
+
     L = []
-    ctrl, ad = _controllers_of(stages, by_model), stages.get("adapt")
-    if ctrl or ad:
+    ctrl, ad, ic = _controllers_of(stages, by_model), stages.get("adapt"), stages.get("interchange")
+    if ctrl or ad or ic:
         L += ["# Beyond the paper", ""]
     if ctrl:
         if ctrl.get("available"):
@@ -461,6 +467,13 @@ def _section_beyond(stages: dict, by_model: dict | None = None) -> list[str]:
             L += beyond_markdown(ad, figure="adapt_w.png") + [""]
         else:
             L += ["## An online weight", "", f"Not run: {ad.get('reason')}.", ""]
+    if ic:
+        L += ["## Interchangeability over a population", ""]
+        if ic.get("available"):
+            L += [interchange_markdown(ic["raw"], ic["summary"]),
+                  "![ratios](interchange_ratios.png)", "", "![ratio against distance](interchange_distance.png)", ""]
+        else:
+            L += [f"Not run: {ic.get('reason')}.", ""]
     return L
 
 

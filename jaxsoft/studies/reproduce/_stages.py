@@ -302,5 +302,28 @@ def _stage_adapt(run: _Run) -> dict:
     return {"available": True, **res}
 
 
+#: The interchange study's size inside ``jaxsoft reproduce --beyond`` (``jaxsoft interchange`` runs 256 robots).
+INTERCHANGE_IN_REPRODUCE = dict(variants=8, trials=1, robot_chunk=8)
+
+
+def _stage_interchange(run: _Run) -> dict:
+    """Interchangeability over a population (``jaxsoft interchange``) on this run's plant model, at
+    :data:`INTERCHANGE_IN_REPRODUCE`'s size: every robot with its own data and networks, written (and
+    resumed) under ``OUT/interchange``."""
+    if run.config.quick:
+        return _not_in_quick("jaxsoft interchange --quick")
+    from ..interchange import PLANT_OF_MODEL, InterchangeConfig, plot_distance, plot_ratios, run_interchange, write_outputs
+
+    c = run.config
+    study = InterchangeConfig(plant=PLANT_OF_MODEL[run.model], seed=c.seed, n_targets=c.n_targets,
+                              **INTERCHANGE_IN_REPRODUCE)
+    folder = str(run.out / "interchange")
+    raw = run_interchange(study, folder, log=run.log)
+    written = write_outputs(raw, folder, plot=False)
+    return {"available": True, "raw": raw, "summary": written["summary"],
+            "figures": [str(plot_ratios(raw, run.fig_dir / "interchange_ratios.png")),
+                        str(plot_distance(raw, run.fig_dir / "interchange_distance.png"))]}
+
+
 #: The stages the side lane may run (``_lanes.LANE_STAGES``).
 _STAGE_FNS_LANE = {"sim_study": _stage_sim_study, "fig5b": _stage_fig5b}

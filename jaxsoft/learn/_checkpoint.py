@@ -20,6 +20,7 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -110,26 +111,10 @@ def load_checkpoint(
         >>> controller = jaxsoft.LSTMController(config)                     # or jaxsoft.make_hybrid(...)
     """
     where = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise CheckpointError(f"{where}: cannot read checkpoint ({exc.strerror or exc})") from exc
-    try:
-        payload = serialization.msgpack_restore(raw)
-    except Exception as exc:  # msgpack raises several unrelated types on corrupt input
-        raise CheckpointError(f"{where}: corrupt checkpoint, not a msgpack file ({type(exc).__name__}: {exc})") from exc
+    payload = _read(path, "checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{where}: not a jaxsoft LSTM checkpoint (format field missing or wrong)")
-    if payload.get("format_version") != _VERSION:
-        raise CheckpointError(f"{where}: unsupported checkpoint format_version {payload.get('format_version')!r}")
-    for key in ("config", "params", "extra"):
-        if key not in payload:
-            raise CheckpointError(f"{where}: corrupt checkpoint, missing '{key}'")
-    try:
-        config = LSTMConfig.from_dict(json.loads(payload["config"]))
-        extra = json.loads(payload["extra"])
-    except (json.JSONDecodeError, TypeError, ConfigError) as exc:
-        raise CheckpointError(f"{where}: corrupt checkpoint config ({exc})") from exc
+    config, extra = _header(payload, where, "checkpoint", ("config", "params", "extra"))
     if expected_config is not None and config != expected_config:
         diffs = [
             f"{f.name}: checkpoint {getattr(config, f.name)!r} vs expected {getattr(expected_config, f.name)!r}"
@@ -138,11 +123,43 @@ def load_checkpoint(
         ]
         raise CheckpointError(f"{where}: checkpoint config {config.label} does not match the expected config "
                               f"{expected_config.label} ({'; '.join(diffs)})")
-    stored = payload["params"]
+    return config, _params(payload["params"], config, where), extra
+
+
+def _read(path, kind: str) -> Any:
+    """The file's msgpack payload; ``CheckpointError`` naming the file when it cannot be read or parsed."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read {kind} ({exc.strerror or exc})") from exc
+    try:
+        return serialization.msgpack_restore(raw)
+    except Exception as exc:  # msgpack raises several unrelated types on corrupt input
+        raise CheckpointError(f"{path}: corrupt {kind}, not a msgpack file ({type(exc).__name__}: {exc})") from exc
+
+
+def _header(payload: dict, where: str, kind: str, keys: tuple) -> tuple[LSTMConfig, dict]:
+    """The format version, the required ``keys``, the configuration and the extra dict, checked."""
+    if payload.get("format_version") != _VERSION:
+        raise CheckpointError(f"{where}: unsupported {kind} format_version {payload.get('format_version')!r}")
+    for key in keys:
+        if key not in payload:
+            raise CheckpointError(f"{where}: corrupt {kind}, missing '{key}'")
+    try:
+        return LSTMConfig.from_dict(json.loads(payload["config"])), json.loads(payload["extra"])
+    except (json.JSONDecodeError, TypeError, ConfigError) as exc:
+        raise CheckpointError(f"{where}: corrupt {kind} config ({exc})") from exc
+
+
+def _params(stored: Any, config: LSTMConfig, where: str, n: int | None = None) -> LSTMParams:
+    """The stored weights and normalisation as ``LSTMParams``, every array's shape checked against ``config``
+    (with a leading model axis of ``n`` for a population)."""
+    lead = () if n is None else (n,)
+    what = f"config {config.label}" if n is None else f"{n} models of config {config.label}"
     if not isinstance(stored, dict) or set(stored) != {"variables", "norm"}:
         raise CheckpointError(f"{where}: corrupt checkpoint, 'params' must hold 'variables' and 'norm'")
     template = jax.eval_shape(lambda: init_lstm_params(config, jax.random.PRNGKey(0)))
-    want = _shapes(serialization.to_state_dict(template.variables))
+    want = {k: (lead + shape, dtype) for k, (shape, dtype) in _shapes(serialization.to_state_dict(template.variables)).items()}
     got = _shapes(stored["variables"])
     if want != got:
         missing = sorted(set(want) - set(got))
@@ -155,20 +172,20 @@ def load_checkpoint(
             details.append(f"unexpected {unexpected}")
         if wrong:
             details.append("shape/dtype " + ", ".join(f"{k}: {got[k]} vs {want[k]}" for k in wrong[:5]))
-        raise CheckpointError(f"{where}: weights do not match config {config.label}: " + "; ".join(details))
+        raise CheckpointError(f"{where}: weights do not match {what}: " + "; ".join(details))
     norm_fields = Normalisation._fields
     norm_raw = stored["norm"]
     dims = {"pos_mean": config.obs_dim, "pos_std": config.obs_dim, "act_mean": config.act_dim, "act_std": config.act_dim}
     if not isinstance(norm_raw, dict) or set(norm_raw) != set(norm_fields):
         raise CheckpointError(f"{where}: corrupt checkpoint normalisation; fields must be {list(norm_fields)}")
     for name in norm_fields:
-        if np.shape(norm_raw[name]) != (dims[name],):
+        if np.shape(norm_raw[name]) != lead + (dims[name],):
             raise CheckpointError(f"{where}: normalisation '{name}' has shape {np.shape(norm_raw[name])}, "
-                                  f"expected ({dims[name]},) for config {config.label}")
+                                  f"expected {lead + (dims[name],)} for {what}")
     variables = serialization.from_state_dict(template.variables, stored["variables"])
     variables = jax.tree_util.tree_map(jnp.asarray, variables)
     norm = Normalisation(**{k: jnp.asarray(norm_raw[k]) for k in norm_fields})
-    return config, LSTMParams(variables=variables, norm=norm), extra
+    return LSTMParams(variables=variables, norm=norm)
 
 
 POPULATION_FORMAT = "jaxsoft-network-population"
@@ -215,52 +232,17 @@ def load_population_checkpoint(path: str | os.PathLike) -> tuple[LSTMConfig, LST
             configuration.
     """
     where = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise CheckpointError(f"{where}: cannot read population checkpoint ({exc.strerror or exc})") from exc
-    try:
-        payload = serialization.msgpack_restore(raw)
-    except Exception as exc:  # msgpack raises several unrelated types on corrupt input
-        raise CheckpointError(f"{where}: corrupt population checkpoint, not a msgpack file "
-                              f"({type(exc).__name__}: {exc})") from exc
+    payload = _read(path, "population checkpoint")
     if isinstance(payload, dict) and payload.get("format") == CHECKPOINT_FORMAT:
         raise CheckpointError(f"{where}: a single network's checkpoint, not a population; load it with "
                               "jaxsoft.load_checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != POPULATION_FORMAT:
         raise CheckpointError(f"{where}: not a jaxsoft population checkpoint (format field missing or wrong)")
-    if payload.get("format_version") != _VERSION:
-        raise CheckpointError(f"{where}: unsupported format_version {payload.get('format_version')!r}")
-    for key in ("config", "params", "index", "extra"):
-        if key not in payload:
-            raise CheckpointError(f"{where}: corrupt population checkpoint, missing '{key}'")
+    config, extra = _header(payload, where, "population checkpoint", ("config", "params", "index", "extra"))
     try:
-        config = LSTMConfig.from_dict(json.loads(payload["config"]))
         index = json.loads(payload["index"])
-        extra = json.loads(payload["extra"])
-    except (json.JSONDecodeError, TypeError, ConfigError) as exc:
-        raise CheckpointError(f"{where}: corrupt population checkpoint config or index ({exc})") from exc
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise CheckpointError(f"{where}: corrupt population checkpoint index ({exc})") from exc
     if not isinstance(index, list):
         raise CheckpointError(f"{where}: the index must be a list, got {type(index).__name__}")
-    n = len(index)
-    stored = payload["params"]
-    if not isinstance(stored, dict) or set(stored) != {"variables", "norm"}:
-        raise CheckpointError(f"{where}: corrupt population checkpoint, 'params' must hold 'variables' and 'norm'")
-    template = jax.eval_shape(lambda: init_lstm_params(config, jax.random.PRNGKey(0)))
-    want = {k: ((n,) + shape, dtype) for k, (shape, dtype) in _shapes(serialization.to_state_dict(template.variables)).items()}
-    got = _shapes(stored["variables"])
-    if want != got:
-        wrong = sorted(k for k in set(want) | set(got) if want.get(k) != got.get(k))
-        raise CheckpointError(f"{where}: weights do not match {n} models of config {config.label}: "
-                              + ", ".join(f"{k}: {got.get(k)} vs {want.get(k)}" for k in wrong[:5]))
-    dims = {"pos_mean": config.obs_dim, "pos_std": config.obs_dim, "act_mean": config.act_dim, "act_std": config.act_dim}
-    norm_raw = stored["norm"]
-    if not isinstance(norm_raw, dict) or set(norm_raw) != set(Normalisation._fields):
-        raise CheckpointError(f"{where}: corrupt normalisation; fields must be {list(Normalisation._fields)}")
-    for name in Normalisation._fields:
-        if np.shape(norm_raw[name]) != (n, dims[name]):
-            raise CheckpointError(f"{where}: normalisation '{name}' has shape {np.shape(norm_raw[name])}, expected "
-                                  f"({n}, {dims[name]})")
-    variables = jax.tree_util.tree_map(jnp.asarray, serialization.from_state_dict(template.variables, stored["variables"]))
-    norm = Normalisation(**{k: jnp.asarray(norm_raw[k]) for k in Normalisation._fields})
-    return config, LSTMParams(variables=variables, norm=norm), index, extra
+    return config, _params(payload["params"], config, where, n=len(index)), index, extra

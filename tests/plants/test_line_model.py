@@ -34,6 +34,7 @@ def test_state_has_a_line_per_chamber_and_three_branches():
     assert arm.line.shape == (3,)
 
 
+@pytest.mark.slow  # about 15 s: long rollouts of the line model
 def test_the_line_lags_the_set_point_as_a_first_order_stage():
     """From rest, a held command u after the transport delay d: u_l(T) = u (1 - exp(-(T - d) / tau_l))."""
     plant = FourChamberRobot(period_s=0.3)
@@ -56,6 +57,7 @@ def test_third_branch_adds_to_the_silicone_branches():
     assert float(k[2]) == pytest.approx(0.004, rel=1e-6)
 
 
+@pytest.mark.slow  # about 20 s: step responses of two plant models
 def test_the_line_model_answers_later_than_the_memory_model():
     """Step from rest: the memory model has most of its travel at 0.3 s, the line model little of it; both get
     there within seconds (the line model's creep keeps going)."""
@@ -103,6 +105,7 @@ def test_bad_line_parameters_get_specific_errors():
         FourChamberRobot().init(p._replace(prony3_ratio=jnp.asarray(-0.1)))
 
 
+@pytest.mark.slow  # about 40 s alone, 90 s beside another worker: reverse mode through the diffrax solve compiles
 def test_gradients_through_the_line_model_match_finite_differences():
     """jax.grad of a 12-period rollout's loss w.r.t. a scale of the actions, against central differences."""
     p = jaxsoft.named_robot("beta1")

@@ -137,3 +137,22 @@ def test_tiny_run_end_to_end_resumes_and_refuses_another_config(tmp_path):
     with pytest.raises(ConfigError, match="samples: 400 there, 500 now"):
         run_interchange(InterchangeConfig(**{**TINY, "samples": 500}), out)
     json.dumps(s)
+
+
+def test_a_robot_file_is_the_source_of_its_own_population(tmp_path):
+    """``--robot twin.json``: the file's robot is the source, the population is drawn around it, in its own
+    plant (three actions here) and working space; the networks and the online models take its sizes."""
+    import jaxsoft
+    from jaxsoft.studies.interchange._study import setup
+
+    robot = tmp_path / "arm3.json"
+    jaxsoft.save_robot(robot, jaxsoft.nominal_robot(3), name="arm3", layout=jaxsoft.ChamberLayout.evenly(3),
+                       workspace={"side": 40.0, "centre": [1.0, -2.0]})
+    s = setup(InterchangeConfig(plant=str(robot), variants=4, samples=400, lstm="1-3-8-0.1", pooled=(1, 2),
+                                n_targets=10))
+    assert s.source_name == "arm3" and s.names == tuple(f"variant{i}" for i in range(4))
+    assert np.shape(s.robots.chamber_gain) == (4, 3) and np.shape(s.pool.chamber_gain) == (2, 3)
+    assert s.lstm_cfg.act_dim == 3 and s.gru_cfg.cell == "gru" and s.entry.workspace == 40.0
+    assert s.targets.shape == (2, 10, 2) and np.all(s.distance > 0)
+    # the pooled data's robots are drawn apart from the evaluated ones
+    assert not np.allclose(np.asarray(s.pool.chamber_gain[0]), np.asarray(s.robots.chamber_gain[0]))

@@ -150,13 +150,13 @@ def test_default_is_the_paper_on_the_default_plant():
 @pytest.mark.slow
 def test_quick_default_names_what_it_did_not_run(quick_run, tmp_path):
     """The default run's results.json: per-stage wall and CPU times, and the command of each study it did not
-    run (only the fast fig5b stage computed here)."""
+    run (only the fastest stage, the data collection, computed here)."""
     out, rc, _ = quick_run
     assert rc == 0
-    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "fig5b"]) == 0
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--stages", "collect"]) == 0
     r = json.loads((tmp_path / "results.json").read_text())
     assert r["plant_models"] == ["line"]
-    st = r["stage_times_s"]["fig5b"]
+    st = r["stage_times_s"]["collect"]
     assert st["wall_s"] > 0 and st["cpu_s"] > 0 and st["cached"] is False
     assert set(r["not_run"]) == {"controllers", "adapt", "elastica_study", "interchange", "plant_models"}
     assert "--beyond" in r["not_run"]["controllers"] and "quasi_static" in r["not_run"]["plant_models"]

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The first figures on a GPU, in one command: install the CUDA build of jax next to jaxsoft, run
-# `jaxsoft bench --json` and one 100,000-variant sweep chunk, print one JSON line.
+# `jaxsoft bench --json`, one 100,000-variant sweep chunk and an interchange study at a size meant to fit
+# 5 minutes (1024 robots, each with its own LSTM on 2000 samples; not yet run on a GPU: the size is a guess
+# from the CPU's cost per robot), print one JSON line.
 #
 #   bash benchmarks/gpu_check.sh [OUT_DIR]          # from the repository root, on a machine with a GPU
 #
@@ -39,9 +41,13 @@ jaxsoft sweep --out "$OUT/sweep" --variants 100000 --weights 0.1 --trials 1 --tr
   --targets 400 --random-init 4-10-128 --chunk-variants 100000 --max-chunks 1 --no-plot --no-combined \
   --no-progress > "$OUT/sweep.json"
 end=$(date +%s.%N)
-python - "$OUT" "$start" "$end" <<'PY'
+ic_start=$(date +%s.%N)
+jaxsoft interchange --variants 1024 --robot-chunk 1024 --samples 2000 --max-epochs 20 --no-gru --trials 1 \
+  --pooled 1,16 --run-chunk 8192 --out "$OUT/interchange" --json > "$OUT/interchange.json"
+ic_end=$(date +%s.%N)
+python - "$OUT" "$start" "$end" "$ic_start" "$ic_end" <<'PY'
 import json, os, sys
-out, start, end = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+out, start, end, ic_start, ic_end = sys.argv[1], *map(float, sys.argv[2:6])
 bench = json.load(open(os.path.join(out, "bench.json")))
 sweep = json.load(open(os.path.join(out, "sweep.json")))
 steps = 100000 * 400
@@ -55,6 +61,9 @@ line = {
                             "robot_steps_per_s": round(steps / sweep["run_s"], 1) if sweep.get("run_s") else None},
     "goal_robot_steps_per_s": 1_000_000,
 }
+ic = json.load(open(os.path.join(out, "interchange.json")))
+line["interchange_1024_robots"] = {"wall_s": round(ic_end - ic_start, 1), "time": ic.get("time"),
+                                   "best_shared": ic["summary"]["best_shared"]}
 open(os.path.join(out, "gpu_check.json"), "w").write(json.dumps(line) + "\n")
 print(json.dumps(line))
 PY

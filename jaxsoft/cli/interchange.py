@@ -40,6 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--targets", type=int, default=None, help="targets per trajectory (default 400)")
     parser.add_argument("--robot-chunk", type=int, default=None,
                         help="robots trained and run together, written as one chunk (default 32)")
+    parser.add_argument("--run-chunk", type=int, default=None,
+                        help="closed-loop runs per compiled call (memory knob; default 64, thousands on a GPU)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-plot", action="store_true")
 
@@ -61,7 +63,7 @@ def config_from_args(args: argparse.Namespace):
         fields["plant"] = PLANT_OF_MODEL[model]
     for flag, field in (("variants", "variants"), ("samples", "samples"), ("lstm", "lstm"),
                         ("max_epochs", "max_epochs"), ("trials", "trials"), ("targets", "n_targets"),
-                        ("robot_chunk", "robot_chunk")):
+                        ("robot_chunk", "robot_chunk"), ("run_chunk", "run_chunk")):
         if getattr(args, flag) is not None:
             fields[field] = getattr(args, flag)
     if args.pooled is not None:

@@ -162,6 +162,35 @@ def test_summary_best_w_agrees_with_the_table(tiny):
     assert (tiny / "summary.png").stat().st_size > 5000
 
 
+def test_diverged_variants_are_counted_not_averaged(tiny, tmp_path):
+    """A variant whose closed loop diverged (NaN error) is left out of the means and has no best w where it
+    diverged at every w; one that diverged at one w keeps a best w among the others."""
+    import shutil
+
+    from jaxsoft.studies.sweep import summarise_sweep
+    from jaxsoft.studies.sweep._store import chunk_paths
+
+    out = tmp_path / "nan"
+    shutil.copytree(tiny, out)
+    clean = summarise_sweep(out)
+    _, npz = chunk_paths(out, 1)  # variants 2 and 3: the first two sampled ones (after alpha0, beta3)
+    with np.load(npz) as z:
+        arrays = dict(z)
+    arrays["errors"][0, :, ..., 0] = np.nan  # variant 2 diverges at every w
+    arrays["errors"][1, 2, ..., 0] = np.nan  # variant 3 at w = 1 only
+    np.savez(npz, **arrays)
+    got = summarise_sweep(out)["populations"]["variant"]
+    ref = clean["populations"]["variant"]
+    assert got["n_variants"] == 3 and got["n_variants_with_nonfinite_runs"] == 2
+    assert got["n_variants_nonfinite_at_every_w"] == 1
+    assert all(np.isfinite(got["error_mean_pct_by_w"]))
+    _, errors = load_errors(out)
+    pv = errors[..., 0].mean(axis=(2, 3))
+    np.testing.assert_allclose(got["error_mean_pct_by_w"], np.round(pv[4], 4), atol=1e-4)  # the one finite variant
+    assert sum(got["best_w_per_variant_counts"].values()) == 2  # variants 3 and 4
+    assert ref["n_variants_with_nonfinite_runs"] == 0 and sum(ref["best_w_per_variant_counts"].values()) == 3
+
+
 # --- resume, refusal, disk errors --------------------------------------------------------------------
 
 

@@ -63,27 +63,38 @@ def load_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 def summarise_sweep(out_dir: str | os.PathLike) -> dict:
     """Per population and ``w``: the mean and std over variants of each variant's mean error (averaged over
-    trajectories and trials); each variant's best ``w`` (lowest such error) and its distribution."""
+    trajectories and trials); each variant's best ``w`` (lowest such error) and its distribution.
+
+    A variant whose closed loop diverged (a non-finite error) is counted, not averaged: the means and the
+    population's best ``w`` are over the variants whose every run is finite, each variant's best ``w`` over
+    the weights where its runs are finite, and a variant with no finite run at any ``w`` has none. The counts
+    are ``n_variants_with_nonfinite_runs`` and ``n_variants_nonfinite_at_every_w``."""
     m, errors = load_errors(out_dir)
     config = SweepConfig.from_dict(m["config"])
     population = build_population(config)
     per_variant = errors[..., 0].mean(axis=(2, 3))  # (variants, NW): mean error over trajectories, trials
     weights = np.asarray(config.weights)
-    best = weights[np.argmin(per_variant, axis=1)]
+    finite = np.isfinite(per_variant)
+    all_finite, any_finite = finite.all(axis=1), finite.any(axis=1)
+    best = weights[np.argmin(np.where(finite, per_variant, np.inf), axis=1)]
     groups = np.asarray(population.groups)
     out = {"config_hash": m["config_hash"], "weights": weights.tolist(), "n_variants": int(errors.shape[0]),
            "populations": {}}
     for g in dict.fromkeys(population.groups):
         sel = groups == g
-        pv = per_variant[sel]
-        counts = {f"{w:g}": int(np.sum(best[sel] == w)) for w in weights}
+        pv = per_variant[sel & all_finite]
+        has_best = sel & any_finite
+        counts = {f"{w:g}": int(np.sum(best[has_best] == w)) for w in weights}
+        mean = pv.mean(axis=0) if len(pv) else None
         out["populations"][g] = {
             "n_variants": int(sel.sum()),
-            "error_mean_pct_by_w": np.round(pv.mean(axis=0), 4).tolist(),
-            "error_std_over_variants_pct_by_w": np.round(pv.std(axis=0), 4).tolist(),
-            "best_w_of_population": float(weights[np.argmin(pv.mean(axis=0))]),
+            "error_mean_pct_by_w": None if mean is None else np.round(mean, 4).tolist(),
+            "error_std_over_variants_pct_by_w": None if mean is None else np.round(pv.std(axis=0), 4).tolist(),
+            "best_w_of_population": None if mean is None else float(weights[np.argmin(mean)]),
             "best_w_per_variant_counts": counts,
-            "best_w_per_variant_median": float(np.median(best[sel])),
+            "best_w_per_variant_median": float(np.median(best[has_best])) if has_best.any() else None,
+            "n_variants_with_nonfinite_runs": int(np.sum(sel & ~all_finite)),
+            "n_variants_nonfinite_at_every_w": int(np.sum(sel & ~any_finite)),
         }
     return out
 
@@ -101,10 +112,13 @@ def plot_summary(out_dir: str | os.PathLike, summary: dict | None = None) -> Pat
     w = np.asarray(summary["weights"])
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4))
     for g, s in summary["populations"].items():
-        mu = np.asarray(s["error_mean_pct_by_w"])
-        sd = np.asarray(s["error_std_over_variants_pct_by_w"])
-        ax0.plot(w, mu, marker="o", ms=3, label=f"{g} (n={s['n_variants']})")
-        ax0.fill_between(w, mu - sd, mu + sd, alpha=0.2)
+        bad = s.get("n_variants_with_nonfinite_runs", 0)
+        if s["error_mean_pct_by_w"] is not None:  # None: no variant of the population ran finite at every w
+            mu = np.asarray(s["error_mean_pct_by_w"])
+            sd = np.asarray(s["error_std_over_variants_pct_by_w"])
+            ax0.plot(w, mu, marker="o", ms=3, label=f"{g} (n={s['n_variants'] - bad}"
+                     + (f"; {bad} diverged, left out)" if bad else ")"))
+            ax0.fill_between(w, mu - sd, mu + sd, alpha=0.2)
         counts = np.asarray([s["best_w_per_variant_counts"][f"{x:g}"] for x in w])
         width = (w[1] - w[0]) * 0.8 if len(w) > 1 else 0.05
         ax1.bar(w, counts / max(1, counts.sum()), width=width, alpha=0.5, label=g)

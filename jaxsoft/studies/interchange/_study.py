@@ -197,6 +197,10 @@ def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], 
     keys = run_keys(jax.random.fold_in(jax.random.PRNGKey(c.seed), _NOISE), runs["plant_id"], runs["trial"],
                     runs["traj"])
     errs = np.zeros(n)
+    if kind != "plain":
+        # the bank goes to the device once; each block of runs takes its networks from it there, instead of a
+        # host-side copy per run sent with every block
+        bank = jax.tree_util.tree_map(jnp.asarray, bank)
     for lo in range(0, n, c.run_chunk):
         sl = slice(lo, min(n, lo + c.run_chunk))
         robots = jax.tree_util.tree_map(lambda x: np.asarray(x)[runs["robot"][sl]], robots_local)
@@ -207,7 +211,7 @@ def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], 
             n_shared = jax.tree_util.tree_leaves(bank)[0].shape[0] - R
             spec = [specs[k] for k in runs["spec"][sl]]
             idx = np.asarray([n_shared + r if b is None else b for (b, _, _), r in zip(spec, runs["robot"][sl])])
-            offline = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], bank)
+            offline = jax.tree_util.tree_map(lambda x: jnp.take(x, jnp.asarray(idx), axis=0), bank)
             h = DEFAULT_ADAPTIVE
             params = AdaptiveParams(offline, s.kin[1], np.asarray([w for _, w, _ in spec], np.float32),
                                     np.float32(h["forgetting"]), np.float32(h["gamma"]), np.float32(h["eps"]),

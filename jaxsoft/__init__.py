@@ -102,6 +102,9 @@ from .plants import load_robot as load_robot
 from .plants import save_robot as save_robot
 from .plants import rotate_on_base as rotate_on_base
 from .plants import scale_memory as scale_memory
+from .plants import relaxation_share as relaxation_share
+from .plants import scale_line as scale_line
+from .plants import scale_relaxation as scale_relaxation
 from .plants import sample_variants as sample_variants
 from .plants import stack_params as stack_params
 from .plants import trajectory as trajectory

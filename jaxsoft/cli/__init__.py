@@ -44,6 +44,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "fingerprint": ("jaxsoft.cli.fingerprint", "the memory of a dataset: FIR shares per lag, cubic-map residual, ARX errors"),
     "identify": ("jaxsoft.cli.identify", "fit the plant's physical parameters to a dataset: a digital twin and its report"),
     "interchange": ("jaxsoft.cli.interchange", "interchangeability ratio of shared controllers against robot-specific ones"),
+    "memory-plane": ("jaxsoft.cli.memory_plane", "which physics makes the LSTM necessary: the line's lag x the body's relaxation"),
 }
 
 

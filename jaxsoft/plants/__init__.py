@@ -16,6 +16,9 @@ from ._arm import arm_params as arm_params
 from ._arm import arm_trajectory as arm_trajectory
 from ._memory_figures import memory_figures as memory_figures
 from ._memory_figures import scale_memory as scale_memory
+from ._memory_figures import relaxation_share as relaxation_share
+from ._memory_figures import scale_line as scale_line
+from ._memory_figures import scale_relaxation as scale_relaxation
 from ._pneumatic import MAX_PRESSURE_BAR as MAX_PRESSURE_BAR
 from ._pneumatic import MODELS as PLANT_MODELS
 from ._pneumatic import FourChamberParams as FourChamberParams

@@ -78,6 +78,61 @@ def scale_memory(params, m):
                            prony3_ratio=m * params.prony3_ratio)
 
 
+def _check_scale(value, name: str) -> None:
+    if not isinstance(value, jax.core.Tracer):
+        arr = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            raise ParameterError(f"{name} must be finite and >= 0, got {value!r}")
+
+
+def scale_relaxation(params, r):
+    """The same robot with its relaxation scaled by ``r`` (>= 0), its friction left as it is: the relaxing
+    stiffness ``1 / relaxed_ratio - 1`` of the silicone's two Maxwell branches and the line model's third branch
+    (``prony3_ratio``) are multiplied by ``r``; the relaxed (long-term) stiffness, the relaxation times and
+    everything else stay. ``r = 0`` is an elastic body with the relaxed stiffness, ``r = 1`` the robot itself.
+    Pure and traceable; works on a single robot or a population (``r`` broadcasts against its leading axis).
+
+    Raises:
+        ParameterError: a concrete ``r`` is negative or non-finite.
+
+    Examples:
+        >>> import jaxsoft
+        >>> robot = jaxsoft.named_robot("alpha0")
+        >>> float(jaxsoft.relaxation_share(jaxsoft.scale_relaxation(robot, 0.0)))
+        0.0
+    """
+    _check_scale(r, "relaxation scale r")
+    r = jnp.asarray(r, jnp.asarray(params.relaxed_ratio).dtype)
+    relaxing = 1.0 / params.relaxed_ratio - 1.0
+    return params._replace(relaxed_ratio=1.0 / (1.0 + r * relaxing), prony3_ratio=r * params.prony3_ratio)
+
+
+def relaxation_share(params):
+    """The share of the instantaneous bending stiffness that relaxes away under a held bend: the Maxwell
+    branches' stiffness over the instantaneous stiffness, ``(1/relaxed_ratio - 1 + prony3_ratio) /
+    (1/relaxed_ratio + prony3_ratio)`` (0: elastic; the line model's alpha0: 0.37)."""
+    relaxing = 1.0 / params.relaxed_ratio - 1.0 + params.prony3_ratio
+    return relaxing / (1.0 + relaxing)
+
+
+def scale_line(params, s):
+    """The same robot with the pneumatic line's time constant ``line_tau_s`` (and the quasi-static model's
+    chamber time constants ``chamber_tau_s``) multiplied by ``s`` (> 0): the response-time scale of the supply
+    chain ahead of the valves' orifices. The orifice stage (valve conductance, chamber volume), the transport
+    delay and the body are unchanged. Pure and traceable; works on one robot or a population.
+
+    Raises:
+        ParameterError: a concrete ``s`` is not finite and > 0.
+    """
+    _check_scale(s, "line time scale s")
+    if not isinstance(s, jax.core.Tracer) and np.any(np.asarray(s, float) <= 0):
+        raise ParameterError(f"line time scale s must be > 0, got {s!r}")
+    s = jnp.asarray(s, jnp.asarray(params.line_tau_s).dtype)
+    tau = params.chamber_tau_s
+    s_ch = s[..., None] if jnp.ndim(s) and jnp.ndim(tau) > jnp.ndim(s) else s
+    return params._replace(line_tau_s=s * params.line_tau_s, chamber_tau_s=s_ch * tau)
+
+
 def quiet(params):
     """The same robot without actuation or tracker noise."""
     return params._replace(actuation_noise_bar=jnp.zeros_like(params.actuation_noise_bar),

@@ -86,6 +86,7 @@ nav:
       - Your own plant: how-to/own-plant.md
       - A rig's recording to a twin: real_robots.md
       - Interchangeability over a population: interchange.md
+      - Which physics makes the LSTM necessary: memory_sweep.md
       - The rig: how-to/rig.md
   - Concepts:
       - The plants: concepts/model.md

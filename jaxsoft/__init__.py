@@ -117,6 +117,8 @@ from .studies.sweep import SweepConfig as SweepConfig
 from .studies.sweep import run_sweep as run_sweep
 from .studies.interchange import InterchangeConfig as InterchangeConfig
 from .studies.interchange import run_interchange as run_interchange
+from .studies.memory_plane import MemoryPlaneConfig as MemoryPlaneConfig
+from .studies.memory_plane import run_memory_plane as run_memory_plane
 
 __version__ = "0.1.0"
 from .recordings import ImportSpec as ImportSpec

@@ -33,6 +33,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
     assert got["elastica_study"] is None and got["streaming"] is None  # neither study in a sweep folder
     assert got["identify"] is None and got["memory_fingerprints"] is None and got["interchange"] is None
+    assert got["memory_plane"] is None
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -84,6 +85,32 @@ def _fake_reproduce(out: Path) -> None:
         json.dumps({"stage": "calibration", "result": cal("quasi_static", 0.9, 0.01)}))
     (out / "calibration_memory.json").write_text(json.dumps(cal("memory", 0.8, 0.1)))  # jaxsoft calibrate --json
     _fake_interchange(out / "interchange")
+    _fake_memory_plane(out / "memory_plane")
+
+
+def _fake_memory_plane(folder: Path) -> dict:
+    """A memory-plane study's products (written by the study's own writer) from made-up errors of a 2 x 2
+    plane of 3 variants, one of them diverged in one cell."""
+    from jaxsoft.studies.memory_plane import write_outputs
+
+    rng = np.random.default_rng(1)
+    weights = [0.0, 0.5, 1.0]
+    cells = []
+    for i, (s, r) in enumerate(((0.5, 0.0), (0.5, 1.0), (2.0, 0.0), (2.0, 1.0))):
+        ew = rng.uniform(1, 5, size=(3, 3, 2))
+        if i == 2:
+            ew[1, 0, 0] = np.nan
+        cells.append({"cell": i, "label": f"s={s:g} r={r:g}", "line_scale": s, "relaxation_scale": r,
+                      "line_tau_s": 0.8 * s, "relaxation_share": 0.37 * r, "lstm_test_error_pct": 1.5,
+                      "fingerprint": {"share_lag0": 0.5 / (1 + 4 * s), "share_lags_0_3": 0.5, "share_beyond": 0.1 + 0.1 * r,
+                                      "cubic_residual_pct": 8.0, "half_lag_s": 0.6, "arx_free_run_pct": 3.0},
+                      "errors_w": ew.tolist(), "errors_adaptive": rng.uniform(1, 5, size=(3, 2)).tolist(),
+                      "time_s": 1.0, "checkpoint": f"networks/cell{i:04d}.msgpack"})
+    raw = {"config": {"weights": weights, "trajectories": ["A", "B"], "line_scales": [0.5, 2.0],
+                      "relaxation_scales": [0.0, 1.0]},
+           "cells": cells, "source": "alpha0", "plant": "four_chamber", "time": {}}
+    folder.mkdir(parents=True)
+    return write_outputs(raw, str(folder), plot=False)
 
 
 def _fake_interchange(folder: Path) -> dict:
@@ -104,7 +131,12 @@ def _fake_interchange(folder: Path) -> dict:
 @pytest.mark.slow
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=8)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=9)
+    plane = json.loads((tmp_path / "repro" / "memory_plane" / "memory_plane.json").read_text())["summary"]
+    want = {x["label"]: {"k_over_best": pytest.approx(x["k_over_best"]), "best_w": x["best_w"]} for x in plane["cells"]}
+    assert got["memory_plane"] == want and len(want) == 4
+    assert plane["cells"][2]["variants_finite"] == 2  # the diverged variant is left out in both
+    assert (tmp_path / "fig" / "memory_plane.png").stat().st_size > 5000
     ref = json.loads((tmp_path / "repro" / "interchange" / "interchange.json").read_text())["summary"]
     for name, stats in got["interchange"].items():
         want = ref["per_controller"][name]["ratio_best"]["A+B"]

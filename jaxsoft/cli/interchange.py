@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pooled", default=None,
                         help="pool sizes M of the domain-randomised LSTMs, comma-separated (default 1,4,16,64)")
     parser.add_argument("--no-gru", action="store_true", help="leave out the GRUs (GRU + K and each robot's own)")
+    parser.add_argument("--finetune-steps", type=int, default=None,
+                        help="Adam steps of the source's LSTM fine-tuned through the pooled robots (default 30, "
+                             "jaxsoft adapt's; 0: no fine-tuned controllers)")
     parser.add_argument("--trials", type=int, default=None, help="trials per robot and trajectory (default 3)")
     parser.add_argument("--targets", type=int, default=None, help="targets per trajectory (default 400)")
     parser.add_argument("--robot-chunk", type=int, default=None,
@@ -63,7 +66,8 @@ def config_from_args(args: argparse.Namespace):
         fields["plant"] = PLANT_OF_MODEL[model]
     for flag, field in (("variants", "variants"), ("samples", "samples"), ("lstm", "lstm"),
                         ("max_epochs", "max_epochs"), ("trials", "trials"), ("targets", "n_targets"),
-                        ("robot_chunk", "robot_chunk"), ("run_chunk", "run_chunk")):
+                        ("robot_chunk", "robot_chunk"), ("run_chunk", "run_chunk"),
+                        ("finetune_steps", "finetune_steps")):
         if getattr(args, flag) is not None:
             fields[field] = getattr(args, flag)
     if args.pooled is not None:

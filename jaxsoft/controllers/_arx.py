@@ -57,6 +57,8 @@ class ARXParams(NamedTuple):
         prior_cov: scalar > 0, the initial covariance ``P_0 = prior_cov I`` (large: a weak prior).
         max_cov_trace: scalar > 0, the cap on ``trace(P)`` (anti-windup).
         damping: scalar > 0, pull of the action toward the last action.
+        theta0: ``(n, obs)`` the starting coefficients (normalised units), e.g. :meth:`ARXController.fit` on the
+            robot's own data; ``None`` (default): the kinematics prior, ``B_0`` the identity and the rest zero.
     """
 
     pos_scale: Scalar
@@ -65,6 +67,7 @@ class ARXParams(NamedTuple):
     prior_cov: Scalar
     max_cov_trace: Scalar
     damping: Scalar
+    theta0: Float[Array, "n obs"] | None = None
 
 
 class ARXState(NamedTuple):
@@ -173,13 +176,44 @@ class ARXController:
         start = self.na * self.obs_dim
         return slice(start, start + self.act_dim)
 
+    def fit(self, params: ARXParams, positions, actions, ridge: float = 1e-6):
+        """Least-squares coefficients ``Theta`` ``(n, obs)`` of this ARX model on a dataset (the dataset
+        convention: ``positions (T + 1, obs)``, ``positions[t + 1]`` after ``actions[t]``, ``actions (T, act)``),
+        in the controller's normalised units (``params.pos_offset``, ``params.pos_scale``), with a ``ridge``
+        term on the normal equations. Pure and traceable: ``jax.vmap`` it over a population's datasets. Give the
+        result as ``params._replace(theta0=theta)`` to start the online fit from it.
+
+        Raises:
+            ConfigError: arrays of the wrong shapes, or fewer samples than twice the regressors.
+        """
+        pos, act = jnp.asarray(positions), jnp.asarray(actions)
+        if pos.ndim != 2 or act.ndim != 2 or pos.shape[0] != act.shape[0] + 1 or pos.shape[1] != self.obs_dim \
+                or act.shape[1] != self.act_dim:
+            raise ConfigError(f"ARX fit: positions {pos.shape} and actions {act.shape} must be (T + 1, "
+                              f"{self.obs_dim}) and (T, {self.act_dim})")
+        p = (pos - params.pos_offset) / params.pos_scale
+        lag = max(self.na, self.nb) - 1
+        T = act.shape[0]
+        if T - lag < 2 * self.n_regressors:
+            raise ConfigError(f"ARX fit: {T} samples are too few for {self.n_regressors} regressors")
+        ts = jnp.arange(lag, T)
+        cols = [p[ts - i] for i in range(self.na)] + [act[ts - j] for j in range(self.nb)]
+        X = jnp.concatenate(cols + [jnp.ones((ts.shape[0], 1), p.dtype)], axis=1)
+        Y = p[ts + 1]
+        A = X.T @ X + ridge * ts.shape[0] * jnp.eye(X.shape[1], dtype=X.dtype)
+        return jnp.linalg.solve(A, X.T @ Y)
+
     def init(self, params: ARXParams, first_observation: Observation) -> ARXState:
-        """``B_0`` the identity, other coefficients zero, ``P = prior_cov I``; a rested robot's history."""
+        """``Theta`` from ``params.theta0`` (or ``B_0`` the identity, other coefficients zero), ``P = prior_cov
+        I``; a rested robot's history."""
         obs = jnp.asarray(first_observation)
         dtype = obs.dtype if jnp.issubdtype(obs.dtype, jnp.floating) else jnp.float32
         n = self.n_regressors
-        theta = jnp.zeros((n, self.obs_dim), dtype).at[self._b0_rows()].set(jnp.eye(self.act_dim, self.obs_dim,
-                                                                                      dtype=dtype))
+        if params.theta0 is not None:
+            theta = jnp.asarray(params.theta0, dtype).reshape(n, self.obs_dim)
+        else:
+            theta = jnp.zeros((n, self.obs_dim), dtype).at[self._b0_rows()].set(jnp.eye(self.act_dim, self.obs_dim,
+                                                                                          dtype=dtype))
         p0 = ((obs - params.pos_offset) / params.pos_scale).astype(dtype)
         return ARXState(
             theta=theta,

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsoft._errors import ParameterError
+from jaxsoft._errors import ConfigError, ParameterError
 from jaxsoft.controllers._arx import ARXController, rls_update
 from jaxsoft.controllers._hybrid import HybridController, hybrid_params
 from jaxsoft.controllers._interface import Controller, HostController
@@ -129,6 +129,37 @@ def test_rls_recovers_the_arx_model_of_the_lag_plant():
     np.testing.assert_allclose(theta[0:2].T, (1 - lag) * np.eye(2), atol=2e-3)
     np.testing.assert_allclose(theta[2:4].T, lag * M_MM / WORKSPACE_HALF_SIDE_MM, atol=2e-3)
     np.testing.assert_allclose(theta[4], 0.0, atol=2e-3)
+
+
+def test_arx_fit_recovers_the_lag_plant_offline_and_starts_the_online_fit_there():
+    """The offline least squares of a dataset of the lag plant (ARX(1, 1)) gives its coefficients; vmapped over
+    two robots' datasets it gives each its own; as ``theta0`` it is the controller's starting model."""
+    ctrl = ARXController()
+    params = ctrl.default_params(HALF_SIDE)
+    rng = np.random.default_rng(4)
+
+    def data(lag, T=300):
+        a = rng.uniform(-1, 1, (T, 2))
+        x = np.zeros((T + 1, 2))
+        for t in range(T):
+            x[t + 1] = x[t] + lag * (M_MM @ a[t] - x[t])
+        return x, a
+
+    (x1, a1), (x2, a2) = data(0.6), data(0.3)
+    theta = np.asarray(ctrl.fit(params, jnp.asarray(x1), jnp.asarray(a1)))
+    np.testing.assert_allclose(theta[0:2].T, 0.4 * np.eye(2), atol=1e-4)
+    np.testing.assert_allclose(theta[2:4].T, 0.6 * M_MM / WORKSPACE_HALF_SIDE_MM, atol=1e-4)
+    both = jax.vmap(lambda x, a: ctrl.fit(params, x, a))(jnp.stack([x1, x2]), jnp.stack([a1, a2]))
+    np.testing.assert_allclose(both[0], theta, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(both[1])[0:2].T, 0.7 * np.eye(2), atol=1e-4)
+    state = ctrl.init(params._replace(theta0=jnp.asarray(theta)), jnp.zeros(2))
+    np.testing.assert_allclose(state.theta, theta, rtol=1e-6)
+    prior = ctrl.init(params, jnp.zeros(2))
+    np.testing.assert_array_equal(np.asarray(prior.theta)[2:4], np.eye(2))  # the kinematics prior without theta0
+    with pytest.raises(ConfigError, match="too few"):
+        ctrl.fit(params, jnp.zeros((6, 2)), jnp.zeros((5, 2)))
+    with pytest.raises(ConfigError, match="must be"):
+        ctrl.fit(params, jnp.zeros((10, 2)), jnp.zeros((10, 2)))
 
 
 def test_rls_update_is_least_squares_on_a_batch():

@@ -103,7 +103,7 @@ def test_config_errors_are_specific(tmp_path, capsys):
 
 
 TINY = dict(variants=3, samples=400, lstm="1-3-8-0.1", max_epochs=2, pooled=(1, 2), trials=1, n_targets=12,
-            robot_chunk=2, run_chunk=16)
+            robot_chunk=2, run_chunk=16, finetune_steps=3, finetune_batch=2, finetune_ticks=8)
 
 
 @pytest.mark.slow
@@ -116,13 +116,28 @@ def test_tiny_run_end_to_end_resumes_and_refuses_another_config(tmp_path):
     names = set(raw["shared"]) | set(raw["specific"])
     assert names == set(raw["robots"][0]["errors"])
     assert {"hybrid w=0.1 (source LSTM)", "LSTM pooled M=2", "GRU + K w=0.1 (source GRU)", "own GRU + K w=0.1",
-            "ARX alone"} <= names
+            "ARX alone", "LSTM fine-tuned (source)", "adaptive hybrid (fine-tuned LSTM)", "own ARX"} <= names
+    # each robot's own ARX: the least squares of its own data, kept per chunk with an index
+    arx = json.loads(open(os.path.join(out, "networks", "own_arx_chunk0001.json")).read())
+    assert [e["robot"] for e in arx["index"]] == ["variant2"] and np.asarray(arx["theta"]).shape == (1, 5, 2)
+    assert summarise(raw)["per_controller"]["ARX alone"]["counterpart"] == "own ARX"
     for r in raw["robots"]:
         for name, by_traj in r["errors"].items():
             assert all(np.isfinite(v) and v > 0 for t in ("A", "B") for v in by_traj[t]), (name, by_traj)
     # the own networks' index: each robot's test error, as the rows carry it
     from jaxsoft.learn._checkpoint import load_population_checkpoint
 
+    # the fine-tuned network: the source's, its weights moved by the fine-tune and its normalisation kept
+    _, shared, sindex, _ = load_population_checkpoint(os.path.join(out, "networks", "shared_lstm.msgpack"))
+    names_idx = [e["name"] for e in sindex]
+    assert names_idx[0] == "source" and names_idx[-1] == "fine-tuned" and len(names_idx) == 4
+    ft = sindex[-1]
+    assert ft["finetune_steps"] == 3 and ft["pool"] == 2 and np.isfinite(ft["loss_last"])
+    np.testing.assert_array_equal(shared.norm.pos_mean[0], shared.norm.pos_mean[-1])
+    w_src, w_ft = (jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda x, i=i: x[i], shared.variables))
+                   for i in (0, -1))
+    assert any(not np.array_equal(a, b) for a, b in zip(w_src, w_ft))
+    assert summarise(raw)["per_controller"]["LSTM fine-tuned (source)"]["counterpart"] == "own LSTM"
     _, params, index, _ = load_population_checkpoint(os.path.join(out, "networks", "own_lstm_chunk0001.msgpack"))
     assert [e["robot"] for e in index] == ["variant2"] and params.norm.pos_mean.shape == (1, 2)
     assert index[0]["test_error_pct"] == pytest.approx(raw["robots"][2]["own_lstm_test_error_pct"], abs=1e-4)

@@ -28,8 +28,21 @@ def _evaluate(s: _Setup, config: AdaptConfig, lstm_params, hyper: dict, progress
     return {"grid": res[:nw], "adaptive": res[nw], "lstm": res[nw + 1] if extra else None, "keys": keys}
 
 
+def finite_robots(ev: dict) -> np.ndarray:
+    """``(R,)`` True where every run of the robot (each fixed w, the adaptive hybrid, the LSTM alone) stayed
+    finite; a robot that diverges under any controller is counted, not averaged (its mean would be NaN)."""
+    ok = np.all(np.isfinite(ev["grid"]), axis=(0, 2, 3, 4)) & np.all(np.isfinite(ev["adaptive"]), axis=(1, 2, 3))
+    if ev["lstm"] is not None:
+        ok &= np.all(np.isfinite(ev["lstm"]), axis=(1, 2, 3))
+    return ok
+
+
 def _summary(s: _Setup, config: AdaptConfig, ev: dict, robot_mask: np.ndarray) -> dict:
     ws = list(config.weights)
+    finite = finite_robots(ev)
+    n_bad = int(np.sum(robot_mask & ~finite))
+    if np.any(robot_mask & finite):  # the means over the robots that ran finite under every controller
+        robot_mask = robot_mask & finite
     grid, ad = ev["grid"][:, robot_mask], ev["adaptive"][robot_mask]
     lstm = grid[ws.index(0.0)] if ev["lstm"] is None else ev["lstm"][robot_mask]
     pop_means = grid[..., 0].mean(axis=(1, 2, 3))
@@ -51,6 +64,8 @@ def _summary(s: _Setup, config: AdaptConfig, ev: dict, robot_mask: np.ndarray) -
                    "adaptive_beats_oracle_runs": int(np.sum(ad_rt < oracle)),
                    "adaptive_beats_w1_runs": int(np.sum(ad_rt < per_rt[int(np.argmax(ws))])) if 1.0 in ws else None},
         "grid_means": {f"{w:g}": float(m) for w, m in zip(ws, pop_means)},
+        "robots": int(np.sum(robot_mask)),
+        "robots_nonfinite": n_bad,
     }
 
 

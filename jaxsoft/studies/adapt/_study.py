@@ -98,6 +98,7 @@ def beyond_summary(result: dict) -> dict:
     out = {
         "plant": result["plant"],
         "population": {"variants": result["config"]["variants"], "variant_seed": result["config"]["variant_seed"],
+                       "robots_finite": result.get("robots"), "robots_nonfinite": result.get("robots_nonfinite"),
                        "trajectories": result["config"]["trajectories"], "trials": result["config"]["trials"]},
         "lstm": pick(result["lstm"], "mean", "std"),
         "w0.1": pick(result["w0.1"], "mean", "std"),
@@ -137,6 +138,8 @@ def beyond_markdown(result: dict, figure: str | None = "adapt_w.png") -> list[st
         f"| hindsight oracle (best grid w per robot and trajectory) | {f(result['oracle'])} |",
         f"| adaptive | {f(result['adaptive'])} |",
         "",
+        *([f"{result['robots_nonfinite']} of the {c['variants']} variants diverged under some controller: counted, "
+           f"not averaged (the table is over the other {result['robots']})."] if result.get("robots_nonfinite") else []),
         f"Adaptive / oracle = {g['adaptive_over_oracle']:.3f} (goal <= 1: {'met' if g['adaptive_le_oracle'] else 'not met'}); "
         f"below w = 0.1 on every named robot: {'yes' if g['adaptive_lt_w0.1_every_named'] else 'no'}; "
         + (f"alpha0 adaptive / best fixed = {g['alpha0_ratio_to_best_fixed']:.3f} (goal <= 1.05: "

@@ -6,22 +6,28 @@ import dataclasses
 
 from ..._errors import ConfigError
 
-__all__ = ["InterchangeConfig", "QUICK", "PLANT_OF_MODEL", "SPECIFIC", "counterpart", "pooled_names", "shared_names", "specific_names"]
+__all__ = ["InterchangeConfig", "QUICK", "FINETUNED", "PLANT_OF_MODEL", "SPECIFIC", "counterpart", "pooled_names", "shared_names", "specific_names"]
 
 #: A four-chamber plant model (``FourChamberRobot(model=...)``) -> its registered plant.
 PLANT_OF_MODEL = {"line": "four_chamber", "memory": "four_chamber_memory", "quasi_static": "four_chamber_quasi_static"}
 
+#: The two shared controllers of the source's LSTM fine-tuned through the pooled robots (``finetune_steps`` > 0).
+FINETUNED = ("LSTM fine-tuned (source)", "adaptive hybrid (fine-tuned LSTM)")
 #: Robot-specific controllers (each robot's own network), in report order.
-SPECIFIC = ("own LSTM", "own hybrid w=0.1", "own adaptive hybrid", "own GRU + K w=0.1")
+SPECIFIC = ("own LSTM", "own hybrid w=0.1", "own adaptive hybrid", "own GRU + K w=0.1", "own ARX")
 #: For each shared controller, the robot-specific controller of the same family (``None``: no training,
-#: hence no robot-specific twin; its ratio is taken against the best robot-specific controller only).
+#: hence no robot-specific twin; its ratio is taken against the best robot-specific controller only). The
+#: ARX alone starts from the kinematics prior; the robot's own ARX starts from the least-squares fit of that
+#: robot's own data, and both then fit online the same way.
 COUNTERPART = {
     "LSTM (source)": "own LSTM",
     "hybrid w=0.1 (source LSTM)": "own hybrid w=0.1",
     "adaptive hybrid (source LSTM)": "own adaptive hybrid",
     "GRU + K w=0.1 (source GRU)": "own GRU + K w=0.1",
+    "LSTM fine-tuned (source)": "own LSTM",
+    "adaptive hybrid (fine-tuned LSTM)": "own adaptive hybrid",
     "K alone": None,
-    "ARX alone": None,
+    "ARX alone": "own ARX",
 }
 
 
@@ -35,6 +41,8 @@ def shared_names(config: "InterchangeConfig") -> tuple[str, ...]:
     names = ["hybrid w=0.1 (source LSTM)", "adaptive hybrid (source LSTM)", "LSTM (source)"]
     for m in config.pooled:
         names += pooled_names(m)
+    if config.finetune_steps:
+        names += list(FINETUNED)
     if config.gru:
         names.append("GRU + K w=0.1 (source GRU)")
     names += ["K alone", "ARX alone"]
@@ -75,6 +83,12 @@ class InterchangeConfig:
         patience: epochs without a new best validation loss before a network's training stops.
         pooled: the pool sizes ``M`` of the domain-randomised LSTMs.
         gru: also train GRUs (the source's for GRU + K, each robot's own).
+        finetune_steps: Adam steps of the source's LSTM fine-tuned on closed-loop tracking error through the
+            pooled robots (``jaxsoft adapt``'s fine-tune, :func:`~jaxsoft.studies.adapt.finetune_through_population`;
+            0: no fine-tuned controllers).
+        finetune_batch: pooled robots drawn per fine-tuning step.
+        finetune_ticks: ticks of each fine-tuning rollout.
+        finetune_lr: the fine-tuning's Adam learning rate.
         trajectories: tracking targets.
         trials: repeats per robot and trajectory.
         n_targets: targets per trajectory.
@@ -96,6 +110,10 @@ class InterchangeConfig:
     patience: int = 5
     pooled: tuple[int, ...] = (1, 4, 16, 64)
     gru: bool = True
+    finetune_steps: int = 30
+    finetune_batch: int = 8
+    finetune_ticks: int = 30
+    finetune_lr: float = 1e-4
     trajectories: tuple[str, ...] = ("A", "B")
     trials: int = 3
     n_targets: int = 400
@@ -112,6 +130,16 @@ class InterchangeConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"interchange config field '{name}' must be an integer >= 1, got {v!r}")
+        for name in ("finetune_steps",):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ConfigError(f"interchange config field '{name}' must be an integer >= 0, got {v!r}")
+        for name in ("finetune_batch", "finetune_ticks"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 2:
+                raise ConfigError(f"interchange config field '{name}' must be an integer >= 2, got {v!r}")
+        if not (isinstance(self.finetune_lr, (int, float)) and 0 < self.finetune_lr < 1):
+            raise ConfigError(f"interchange config field 'finetune_lr' must be in (0, 1), got {self.finetune_lr!r}")
         pooled = tuple(int(m) for m in self.pooled)
         if any(m < 1 for m in pooled) or len(set(pooled)) != len(pooled):
             raise ConfigError(f"interchange config field 'pooled' must list distinct pool sizes >= 1, got {self.pooled!r}")
@@ -139,4 +167,4 @@ class InterchangeConfig:
 
 #: The quick version's sizes (a smoke run of the whole protocol in a few minutes on a 2-core CPU).
 QUICK = dict(variants=6, samples=1200, lstm="1-5-32-0.1", max_epochs=12, pooled=(1, 4), trials=1, n_targets=120,
-             robot_chunk=6, run_chunk=32)
+             robot_chunk=6, run_chunk=32, finetune_steps=4, finetune_batch=4, finetune_ticks=12)

@@ -16,12 +16,12 @@ import numpy as np
 
 from ..._errors import ConfigError
 from ..._io import atomic_write_text
-from ._config import InterchangeConfig, pooled_names, shared_names, specific_names
+from ._config import FINETUNED, InterchangeConfig, pooled_names, shared_names, specific_names
 
 __all__ = ["run_interchange", "setup", "collect_robots", "parameter_distance"]
 
-#: Streams of the study's random draws (folded into the seed): data, training seeds, plant noise.
-_DATA, _POOL_DATA, _NOISE = 1, 2, 3
+#: Streams of the study's random draws (folded into the seed): data, pooled data, plant noise, fine-tuning.
+_DATA, _POOL_DATA, _NOISE, _FINETUNE = 1, 2, 3, 5
 
 
 @dataclasses.dataclass
@@ -160,11 +160,44 @@ def _shared_networks(s: Setup, out: str, log) -> dict:
             e.update(test_error_pct=float(r.test_error_pct[0]), best_epoch=int(r.best_epoch[0]),
                      epochs_run=int(r.epochs_run[0]), train_windows=int(r.split_sizes[0]))
         params = _stack(*[r.params for r in results])
+        if kind == "lstm" and c.finetune_steps:
+            tuned, entry = _finetuned(s, jax.tree_util.tree_map(lambda x: x[:1], results[0].params))
+            params = _stack(params, tuned)
+            index.append(entry)
         save_population_checkpoint(path, cfg, params, index, extra={"summary": summary})
         log(f"interchange: {kind} shared networks ({len(index)}) trained in {time.perf_counter() - t0:.0f} s; "
-            + ", ".join(f"{e['name']} {e['test_error_pct']:.2f} %" for e in index))
+            + ", ".join(f"{e['name']} {e['test_error_pct']:.2f} %" for e in index if "test_error_pct" in e))
         got[kind] = {"params": params, "index": index, "summary": summary}
     return got
+
+
+def _finetuned(s: Setup, source_params) -> tuple[Any, dict]:
+    """The source's LSTM (``source_params``: a model axis of 1) fine-tuned on closed-loop tracking error
+    through the pooled robots (``finetune_batch`` of them drawn per step; never an evaluated robot), with
+    ``jaxsoft adapt``'s fine-tune; returns the weights (model axis of 1) and the index entry."""
+    from ...controllers._lstm import LSTMController
+    from ...learn._train_population import population_member
+    from ..adapt._finetune import finetune_through_population
+
+    c = s.config
+    pool = jax.tree_util.tree_map(jnp.asarray, s.pool)
+    n_pool = jax.tree_util.tree_leaves(pool)[0].shape[0]
+    B = c.finetune_batch
+
+    def sample(k):
+        idx = jax.random.randint(k, (B,), 0, n_pool)
+        return jax.tree_util.tree_map(lambda x: x[idx], pool)
+
+    t0 = time.perf_counter()
+    key = jax.random.fold_in(jax.random.PRNGKey(c.seed), _FINETUNE)
+    tuned, losses = finetune_through_population(
+        s.plant, LSTMController(s.lstm_cfg), population_member(source_params, 0), sample, s.entry.workspace,
+        s.entry.act_dim, steps=c.finetune_steps, ticks=c.finetune_ticks, lr=c.finetune_lr, key=key)
+    entry = {"name": "fine-tuned", "robot": s.source_name, "M": None, "finetune_steps": c.finetune_steps,
+             "pool": int(n_pool), "loss_first": float(losses[0]), "loss_last": float(losses[-1]),
+             "loss_first5_mean": float(np.mean(losses[:5])), "loss_last5_mean": float(np.mean(losses[-5:])),
+             "wall_s": round(time.perf_counter() - t0, 1)}
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[None], tuned), entry
 
 
 def _stack(*trees):
@@ -180,12 +213,14 @@ def _runs(s: Setup, plant_ids: np.ndarray, n_local: int, specs: list[tuple]) -> 
     return {"robot": r, "spec": k, "traj": j, "trial": t, "plant_id": plant_ids[r]}
 
 
-def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], plant_ids, kind: str) -> np.ndarray:
+def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], plant_ids, kind: str,
+                  theta0=None) -> np.ndarray:
     """Mean step error (%) of every run, shape ``(R_local, len(specs), NT, trials)``.
 
     ``specs[k] = (bank_index_or_None_for_own, w0, adapt)``: ``None`` takes robot ``r``'s own network,
     ``bank[n_shared + r]``. ``kind`` ``"blend"``: the adaptive controller over the bank; ``"plain"``: a
-    controller with shared parameters (``bank``), one spec."""
+    controller with shared parameters (``bank``), one spec; ``"arx_own"``: the ARX controller with shared
+    parameters ``bank`` and robot ``r``'s own starting coefficients ``theta0[r]``, one spec."""
     from ...controllers._adaptive import DEFAULT_ADAPTIVE, AdaptiveParams
     from ...loop._engine import run_grid, run_keys
     from ...loop._metrics import tracking_errors_pct
@@ -197,7 +232,7 @@ def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], 
     keys = run_keys(jax.random.fold_in(jax.random.PRNGKey(c.seed), _NOISE), runs["plant_id"], runs["trial"],
                     runs["traj"])
     errs = np.zeros(n)
-    if kind != "plain":
+    if kind == "blend":
         # the bank goes to the device once; each block of runs takes its networks from it there, instead of a
         # host-side copy per run sent with every block
         bank = jax.tree_util.tree_map(jnp.asarray, bank)
@@ -207,6 +242,9 @@ def _closed_loops(s: Setup, controller, robots_local, bank, specs: list[tuple], 
         targets = s.targets[runs["traj"][sl]]
         if kind == "plain":
             params, axes = bank, None
+        elif kind == "arx_own":
+            params = bank._replace(theta0=np.asarray(theta0)[runs["robot"][sl]])
+            axes = type(bank)(*([None] * (len(bank) - 1)), 0)
         else:
             n_shared = jax.tree_util.tree_leaves(bank)[0].shape[0] - R
             spec = [specs[k] for k in runs["spec"][sl]]
@@ -231,7 +269,10 @@ def _specs(s: Setup, shared: dict) -> tuple[list, list, list, list]:
     names = ["hybrid w=0.1 (source LSTM)", "adaptive hybrid (source LSTM)", "LSTM (source)", "K alone"]
     specs = [(0, 0.1, False), (0, w_ad, True), (0, 0.0, False), (0, 1.0, False)]
     for i, e in enumerate(shared["lstm"]["index"]):
-        if e["name"] != "source":
+        if e["name"] == "fine-tuned":
+            names += list(FINETUNED)
+            specs += [(i, 0.0, False), (i, w_ad, True)]
+        elif e["name"] != "source":
             lstm, adaptive = pooled_names(int(e["M"]))
             names += [lstm, adaptive]
             specs += [(i, 0.0, False), (i, w_ad, True)]
@@ -271,6 +312,15 @@ def _chunk(s: Setup, out: str, k: int, shared: dict, log) -> dict:
         save_population_checkpoint(os.path.join(out, "networks", f"own_{kind}_chunk{k:04d}.msgpack"), cfg, params,
                                    index, extra={"summary": res.summary()})
         own[kind] = (params, res.test_error_pct[: len(ids)])
+    # each robot's own ARX: the least squares of its own data, the starting model of its online fit
+    arx_ctrl, arx_params = s.arx
+    own_arx = np.asarray(jax.jit(jax.vmap(lambda p, a: arx_ctrl.fit(arx_params, p, a)))(positions, actions))
+    own_arx = own_arx[: len(ids)]
+    atomic_write_text(os.path.join(out, "networks", f"own_arx_chunk{k:04d}.json"), json.dumps({
+        "controller": f"ARX({arx_ctrl.na}, {arx_ctrl.nb})", "layout": "theta (n_regressors, obs) per robot, "
+        "normalised positions (p - pos_offset) / pos_scale; rows p_t .. p_t-na+1, a_t .. a_t-nb+1, 1",
+        "pos_scale": float(arx_params.pos_scale), "index": [{"robot": s.names[i], "id": int(i)} for i in ids],
+        "theta": own_arx.tolist()}))
     t_train = time.perf_counter() - t0
     robots_local = jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(ids)], local)
     names, specs, gnames, gspecs = _specs(s, shared)
@@ -284,6 +334,8 @@ def _chunk(s: Setup, out: str, k: int, shared: dict, log) -> dict:
         blocks.append((gnames, _closed_loops(s, gru_ctrl, robots_local, _stack(shared["gru"]["params"], own["gru"][0]),
                                              gspecs, plant_ids, "blend")))
     blocks.append((["ARX alone"], _closed_loops(s, s.arx[0], robots_local, s.arx[1], [(0, 0, 0)], plant_ids, "plain")))
+    blocks.append((["own ARX"], _closed_loops(s, s.arx[0], robots_local, s.arx[1], [(0, 0, 0)], plant_ids, "arx_own",
+                                              theta0=own_arx)))
     t_loops = time.perf_counter() - t0
     rows = []
     for j, i in enumerate(ids):

@@ -162,33 +162,35 @@ def plot_plane(summary: dict, path: str) -> str:
 
     panels = [(name, field(lambda x, n=name: x["error_pct"][n]), "% of working space") for name in CONTROLLERS]
     panels.append(("source's FIR share at lag 0", field(lambda x: x["fingerprint"]["share_lag0"]), "share"))
-    errs = np.concatenate([p[1].ravel() for p in panels[:-1]])
-    vmax = np.nanmax(errs) if np.isfinite(errs).any() else 1.0
-    fig, axes = plt.subplots(2, 3, figsize=(13, 8), constrained_layout=True)
-    marks = {name: grid[(summary["cells"][p["nearest_cell"]]["line_scale"],
-                         summary["cells"][p["nearest_cell"]]["relaxation_scale"])]
-             for name, p in summary["real_robots"].items()}
-    symbols = dict(zip(summary["real_robots"], ("*", "P")))
+    from matplotlib.patches import Rectangle
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 9), constrained_layout=True)
+    marks = {name: summary["cells"][p["nearest_cell"]] for name, p in summary["real_robots"].items()}
+    styles = dict(zip(summary["real_robots"], (dict(ec="r", ls="-"), dict(ec="m", ls="--"))))
+    taus = {x["line_scale"]: x["line_tau_s"] for x in summary["cells"]}
     for ax, (title, z, unit) in zip(axes.ravel(), panels):
-        im = ax.imshow(z, origin="lower", cmap="viridis", aspect="auto",
-                       vmin=0.0, vmax=(vmax if unit != "share" else max(1e-9, np.nanmax(z))))
+        # each panel its own colour scale (the LSTM alone can be ten times K's error); the values are written in
+        top = np.nanmax(z) if np.isfinite(z).any() else 1.0
+        im = ax.imshow(z, origin="lower", cmap="viridis", aspect="auto", vmin=0.0, vmax=max(1e-9, top))
         for i in range(len(R)):
             for j in range(len(S)):
                 v = z[i, j]
                 txt = "nan" if not np.isfinite(v) else f"{v:.2f}"
                 if title == "best fixed w" and grid[(S[j], R[i])]["best_w"] is not None:
                     txt += f"\nw={grid[(S[j], R[i])]['best_w']:g}"
-                ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="w")
+                dark = np.isfinite(v) and v > 0.6 * top
+                ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="k" if dark else "w")
         for name, cell in marks.items():
-            ax.plot(S.index(cell["line_scale"]), R.index(cell["relaxation_scale"]), symbols[name], ms=16,
-                    mfc="none", mec="r", mew=1.5, label=f"nearest to the {name}")
-        ax.set_xticks(range(len(S)), [f"{s:g}" for s in S])
+            j, i = S.index(cell["line_scale"]), R.index(cell["relaxation_scale"])
+            ax.add_patch(Rectangle((j - 0.47, i - 0.47), 0.94, 0.94, fill=False, lw=2.0,
+                                   label=f"nearest to the {name}", **styles[name]))
+        ax.set_xticks(range(len(S)), [f"{s:g}\n({taus[s]:.2g} s)" for s in S])
         ax.set_yticks(range(len(R)), [f"{r:g}" for r in R])
-        ax.set_xlabel("line time scale s (x 0.8 s)")
+        ax.set_xlabel("line time scale s (line time constant)")
         ax.set_ylabel("relaxation scale r")
         ax.set_title(title)
         fig.colorbar(im, ax=ax, label=unit)
-    axes[0, 0].legend(loc="upper left", fontsize=7)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
     fig.suptitle(f"Which physics makes the LSTM necessary ({summary['plant']}, mean over trajectories "
                  f"{'+'.join(summary['trajectories'])})")
     fig.savefig(path, dpi=110)

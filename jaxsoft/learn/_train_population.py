@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -150,6 +150,8 @@ def train_population(
     seeds: Sequence[int] | None = None,
     progress: bool = True,
     desc: str | None = None,
+    log: Callable[[str], None] | None = None,
+    log_every: int = 10,
 ) -> PopulationTrainResult:
     """Train one network per entry of ``segments``, all at once (vmapped over the model axis).
 
@@ -161,6 +163,9 @@ def train_population(
         seeds: one seed per model (default ``train_config.seed + i`` for model ``i``).
         progress: a tqdm bar, one tick per epoch, with the number of models still training.
         desc: the bar's label.
+        log: called with one line every ``log_every`` epochs and at the last (the epoch, the models still
+            training, the mean validation loss, seconds so far): progress where no bar is shown (a log file).
+        log_every: epochs between two ``log`` lines.
 
     Returns:
         A :class:`PopulationTrainResult` (stacked parameters, per-model early stopping and errors).
@@ -245,6 +250,9 @@ def train_population(
             bar.set_postfix({"train": f"{float(np.mean(train_loss)):.4f}", "val": f"{float(val.mean()):.4f}",
                              "active": int(active.sum())})
             bar.update(1)
+        if log is not None and (ep % max(1, int(log_every)) == 0 or not active.any() or ep == tc.max_epochs):
+            log(f"{desc or config.label}: epoch {ep}/{tc.max_epochs}, {int(active.sum())} of {N} models still "
+                f"training, mean validation loss {float(val.mean()):.4f}, {time.perf_counter() - t_start:.0f} s")
         if not active.any():
             break
     train_time = time.perf_counter() - t_start

@@ -70,7 +70,14 @@ def test_each_vmapped_model_is_its_own_training(three):
 def test_pooled_segments_never_window_across_robots_and_are_cut_to_one_shape():
     actions, positions = _runs(4, T=300)
     pooled = [[(positions[0], actions[0])], [(positions[i], actions[i]) for i in (1, 2, 3)]]
-    res = train_population(TINY, pooled, TC, progress=False)
+    lines = []
+    res = train_population(TINY, pooled, TC, progress=False, desc="pool", log=lines.append, log_every=2)
+    # progress for a log file: every second epoch and the last one, naming the models still training
+    assert lines and all(line.startswith("pool: epoch ") for line in lines)
+    last = int(max(res.epochs_run))
+    active = int(np.sum(~res.stopped_early)) if last == 5 else 0  # the models the cap stopped are still training
+    assert f"epoch {last}/5, {active} of 2 models still training" in lines[-1]
+    assert len(lines) == last // 2 + (last % 2 == 1)
     # one run: 297 windows (208 / 30 / 59); three runs of 297 each: 624 / 90 / 177, cut to the single run's sizes
     assert res.split_sizes == (208, 30, 59)
     assert res.windows_cut.tolist() == [0, 3 * 297 - 297]

@@ -112,12 +112,13 @@ def collect_robots(plant, robots, ids, seed: int, stream: int, n_samples: int, m
     return np.asarray(actions), np.asarray(positions)
 
 
-def _train(cfg, segments, config: InterchangeConfig, seeds, desc):
+def _train(cfg, segments, config: InterchangeConfig, seeds, desc, log=None):
     from ...learn._split import TrainConfig
     from ...learn._train_population import train_population
 
     tc = TrainConfig(max_epochs=config.max_epochs, patience=config.patience, seed=int(seeds[0]))
-    return train_population(cfg, segments, tc, seeds=seeds, progress=sys.stderr.isatty(), desc=desc)
+    tty = sys.stderr.isatty()
+    return train_population(cfg, segments, tc, seeds=seeds, progress=tty, desc=desc, log=None if tty else log)
 
 
 def _shared_networks(s: Setup, out: str, log) -> dict:
@@ -154,7 +155,7 @@ def _shared_networks(s: Setup, out: str, log) -> dict:
         results = []
         for i, segs in enumerate(segments):
             seed = c.seed * 100003 + 17 * i + (0 if kind == "lstm" else 7)
-            results.append(_train(cfg, [segs], c, [seed], f"shared {cfg.label}: {index[i]['name']}"))
+            results.append(_train(cfg, [segs], c, [seed], f"shared {cfg.label}: {index[i]['name']}", log))
         summary = [r.summary() for r in results]
         for e, r in zip(index, results):
             e.update(test_error_pct=float(r.test_error_pct[0]), best_epoch=int(r.best_epoch[0]),
@@ -304,7 +305,7 @@ def _chunk(s: Setup, out: str, k: int, shared: dict, log) -> dict:
         if kind not in shared:
             continue
         seeds = [c.seed * 100003 + 1000 + 17 * int(i) + (0 if kind == "lstm" else 7) for i in pad]
-        res = _train(cfg, stack_segments(positions, actions), c, seeds, f"{len(ids)} robots' {cfg.label}")
+        res = _train(cfg, stack_segments(positions, actions), c, seeds, f"{len(ids)} robots' {cfg.label}", log)
         take = lambda x: np.asarray(x)[: len(ids)]  # noqa: E731
         params = jax.tree_util.tree_map(take, res.params)
         index = [{"robot": s.names[i], "id": int(i), "test_error_pct": float(res.test_error_pct[j]),

@@ -107,8 +107,9 @@ def _networks(st: Setup, out: str, log) -> dict:
     actions, positions = collect_robots(st.plant, stacked, ids, c.seed, _DATA, c.samples, c.max_delta)
     seeds = [c.seed * 100003 + 31 * i for i in range(len(cells))]
     tc = TrainConfig(max_epochs=c.max_epochs, patience=c.patience, seed=seeds[0])
-    res = train_population(st.lstm_cfg, stack_segments(positions, actions), tc, seeds=seeds,
-                           progress=sys.stderr.isatty(), desc=f"{len(cells)} cells' {st.lstm_cfg.label}")
+    tty = sys.stderr.isatty()
+    res = train_population(st.lstm_cfg, stack_segments(positions, actions), tc, seeds=seeds, progress=tty,
+                           desc=f"{len(cells)} cells' {st.lstm_cfg.label}", log=None if tty else log)
     entries = []
     for i, ((s, r), fpr) in enumerate(zip(cells, prints)):
         rel = os.path.join("networks", f"cell{i:04d}.msgpack")

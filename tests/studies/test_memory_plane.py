@@ -132,6 +132,7 @@ def test_summary_figures_sentences_and_real_robot_places_follow_the_numbers():
     assert a["lstm_alone_beats_k"] == ["s=0.5 r=1"]
     assert a["best_w_below_1"] == ["s=0.5 r=1", "s=2 r=0", "s=2 r=1"]
     assert a["adaptive_beats_k"] == ["s=0.5 r=1", "s=2 r=0"]
+    assert a["adaptive_beats_best_fixed"] == []  # 2.1 > 2.0, 1.2 > 1.0, 1.5 > 1.0, 2.5 > 0.5
     assert a["largest_gain_of_the_blend"]["label"] == "s=2 r=1"
     places = sm["real_robots"]
     assert places["SoRoLEX arm"]["nearest_cell"] == 1 and places["SoRoLEX arm"]["inside_ranges"]
@@ -139,11 +140,16 @@ def test_summary_figures_sentences_and_real_robot_places_follow_the_numbers():
     text = plane_markdown(sm)
     assert "The LSTM alone beats K alone in 1 of 4 cells (s=0.5 r=1)." in text
     assert "The adaptive hybrid beats K alone in 2 of 4 cells." in text
+    assert "The adaptive hybrid beats the best fixed w in 0 of 4 cells." in text
+    assert "the LSTM alone's error is 0.50 to 2.50 times K alone's." in text
     # the opposite numbers give the opposite sentence
     ew2 = [_flat([5.0, 4.0, 3.0, 2.0])] * 4
     text2 = plane_markdown(summarise(_raw(ew2, [[[3.0, 3.0]] * 2] * 4, prints)))
     assert "The LSTM alone beats K alone in 0 of 4 cells." in text2
     assert "beats K alone in 0 of 4 cells; K alone is the best fixed controller everywhere else." in text2
+    assert "The adaptive hybrid beats the best fixed w in 0 of 4 cells." in text2
+    text3 = plane_markdown(summarise(_raw(ew2, [[[1.0, 1.0]] * 2] * 4, prints)))
+    assert "The adaptive hybrid beats the best fixed w in 4 of 4 cells." in text3
 
 
 def test_diverged_variants_are_counted_and_left_out_of_the_means():

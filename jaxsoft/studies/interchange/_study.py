@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._errors import ConfigError
 from ..._io import atomic_write_text
+from .._folder import check_folder_config, write_folder_config
 from ._config import FINETUNED, InterchangeConfig, pooled_names, shared_names, specific_names
 
 __all__ = ["run_interchange", "setup", "collect_robots", "parameter_distance"]
@@ -48,7 +48,7 @@ def parameter_distance(robots, source) -> np.ndarray:
     """Each robot's distance from ``source``: the root mean square, over every parameter coordinate that
     varies in the population, of the deviation from the source in units of that coordinate's standard
     deviation over the population (0 for the source itself)."""
-    dev, spread = [], []
+    dev = []
     for r, s in zip(jax.tree_util.tree_leaves(robots), jax.tree_util.tree_leaves(source)):
         r = np.asarray(r, np.float64).reshape(np.shape(r)[0], -1)
         s = np.asarray(s, np.float64).reshape(1, -1)
@@ -366,17 +366,8 @@ def run_interchange(config: InterchangeConfig, out: str, *, log=None) -> dict:
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     c = config
     os.makedirs(os.path.join(out, "chunks"), exist_ok=True)
-    cfg_path = os.path.join(out, "config.json")
-    if os.path.exists(cfg_path):
-        with open(cfg_path) as fh:
-            old = json.load(fh)
-        diff = {k: (old.get(k), v) for k, v in c.to_dict().items() if old.get(k) != v}
-        if diff:
-            raise ConfigError(f"{out} holds an interchange run of another configuration ("
-                              + "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
-                              + "); give another --out")
-    else:
-        atomic_write_text(cfg_path, json.dumps(c.to_dict(), indent=1))
+    if not check_folder_config(out, c.to_dict(), "an interchange"):
+        write_folder_config(out, c.to_dict())
     t_start = time.perf_counter()
     s = setup(c)
     shared = _shared_networks(s, out, log)

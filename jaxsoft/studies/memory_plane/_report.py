@@ -7,7 +7,7 @@ import numpy as np
 
 from ._config import REAL_ROBOTS
 
-__all__ = ["summarise", "plane_markdown", "plot_plane", "write_outputs", "CONTROLLERS", "FINGERPRINT_KEYS"]
+__all__ = ["summarise", "sentences", "plane_markdown", "plot_plane", "write_outputs", "CONTROLLERS", "FINGERPRINT_KEYS"]
 
 #: The controllers of the plane's table, in order (the keys of each cell's ``error_pct``).
 PAPER_W = "paper's w=0.1"
@@ -78,6 +78,8 @@ def summarise(raw: dict) -> dict:
     lstm_beats_k = [x["label"] for x in ok if x["error_pct"]["LSTM alone"] < x["error_pct"]["K alone"]]
     blend_helps = [x["label"] for x in ok if x["best_w"] < 1.0]
     adaptive_beats_k = [x["label"] for x in ok if x["error_pct"]["adaptive hybrid"] < x["error_pct"]["K alone"]]
+    adaptive_beats_best = [x["label"] for x in ok
+                           if x["error_pct"]["adaptive hybrid"] < x["error_pct"]["best fixed w"]]
     biggest = max(ok, key=lambda x: x["k_over_best"]) if ok else None
     return {
         "cells": cells,
@@ -87,6 +89,7 @@ def summarise(raw: dict) -> dict:
         "answers": {
             "cells": len(cells), "cells_with_finite_runs": len(ok),
             "lstm_alone_beats_k": lstm_beats_k, "best_w_below_1": blend_helps, "adaptive_beats_k": adaptive_beats_k,
+            "adaptive_beats_best_fixed": adaptive_beats_best,
             "largest_gain_of_the_blend": None if biggest is None else {
                 "label": biggest["label"], "k_over_best": biggest["k_over_best"], "best_w": biggest["best_w"]},
         },
@@ -101,28 +104,39 @@ def _fmt(v, nd=2):
     return "-" if v is None else f"{v:.{nd}f}"
 
 
-def _sentences(summary: dict) -> list[str]:
+def sentences(summary: dict) -> dict[str, str]:
+    """The plane's answers in words, each computed from the summary's figures (keyed, in report order)."""
     a = summary["answers"]
     n = a["cells_with_finite_runs"]
-    out = []
+    out = {}
     k = len(a["lstm_alone_beats_k"])
-    out.append(f"The LSTM alone beats K alone in {k} of {n} cells"
-               + (f" ({', '.join(a['lstm_alone_beats_k'])})." if 0 < k <= 8 else "."))
+    out["lstm_vs_k"] = (f"The LSTM alone beats K alone in {k} of {n} cells"
+                        + (f" ({', '.join(a['lstm_alone_beats_k'])})." if 0 < k <= 8 else "."))
     k = len(a["best_w_below_1"])
-    out.append(f"A blend with some LSTM (best fixed w below 1) beats K alone in {k} of {n} cells; "
-               + ("K alone is the best fixed controller everywhere else." if k < n else "in every cell."))
+    out["blend_vs_k"] = (f"A blend with some LSTM (best fixed w below 1) beats K alone in {k} of {n} cells; "
+                         + ("K alone is the best fixed controller everywhere else." if k < n else "in every cell."))
     k = len(a["adaptive_beats_k"])
-    out.append(f"The adaptive hybrid beats K alone in {k} of {n} cells.")
+    out["adaptive_vs_k"] = f"The adaptive hybrid beats K alone in {k} of {n} cells."
+    k = len(a.get("adaptive_beats_best_fixed", []))
+    out["adaptive_vs_best"] = f"The adaptive hybrid beats the best fixed w in {k} of {n} cells."
+    ratios = [x["lstm_over_k"] for x in summary["cells"] if x.get("lstm_over_k") is not None]
+    if ratios:
+        out["lstm_over_k_range"] = (f"Across the plane the LSTM alone's error is {min(ratios):.2f} to "
+                                    f"{max(ratios):.2f} times K alone's.")
     g = a["largest_gain_of_the_blend"]
     if g is not None:
-        out.append(f"The blend gains most over K alone at {g['label']}: K alone's error is {g['k_over_best']:.2f} "
-                   f"times the best fixed w's (w = {g['best_w']:g}).")
-    for name, p in summary["real_robots"].items():
+        out["largest_gain"] = (f"The blend gains most over K alone at {g['label']}: K alone's error is "
+                               f"{g['k_over_best']:.2f} times the best fixed w's (w = {g['best_w']:g}).")
+    for i, (name, p) in enumerate(summary["real_robots"].items()):
         where = "inside" if p["inside_ranges"] else "outside"
-        out.append(f"The {name}'s fingerprint is nearest cell {p['label']} (distance {p['distance']:.3f} in FIR "
-                   f"shares; that cell's fingerprint is {where} the robot's measured ranges; "
-                   f"{len(p['cells_inside_ranges'])} cells are inside them).")
+        out[f"real_robot_{i}"] = (f"The {name}'s fingerprint is nearest cell {p['label']} (distance "
+                                  f"{p['distance']:.3f} in FIR shares; that cell's fingerprint is {where} the "
+                                  f"robot's measured ranges; {len(p['cells_inside_ranges'])} cells are inside them).")
     return out
+
+
+def _sentences(summary: dict) -> list[str]:
+    return list(sentences(summary).values())
 
 
 def plane_markdown(summary: dict) -> str:

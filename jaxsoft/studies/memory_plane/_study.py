@@ -16,6 +16,7 @@ import numpy as np
 
 from ..._errors import ConfigError
 from ..._io import atomic_write_text
+from .._folder import check_folder_config, write_folder_config
 from ._config import MemoryPlaneConfig
 
 __all__ = ["run_memory_plane", "cell_robots", "setup"]
@@ -173,7 +174,6 @@ def _cell(st: Setup, out: str, entry: dict) -> dict:
     from ...plants._registry import Population
     from ..sweep._engine import sweep_errors
 
-    c = st.config
     t0 = time.perf_counter()
     robots = cell_robots(st.variants, entry["line_scale"], entry["relaxation_scale"])
     pop = Population(robots, st.names, ("variant",) * len(st.names))
@@ -201,19 +201,11 @@ def run_memory_plane(config: MemoryPlaneConfig, out: str, *, log=None) -> dict:
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     c = config
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
-    cfg_path = os.path.join(out, "config.json")
-    if os.path.exists(cfg_path):
-        with open(cfg_path) as fh:
-            old = json.load(fh)
-        diff = {k: (old.get(k), v) for k, v in c.to_dict().items() if old.get(k) != v}
-        if diff:
-            raise ConfigError(f"{out} holds a memory-plane run of another configuration ("
-                              + "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
-                              + "); give another --out")
+    resumed = check_folder_config(out, c.to_dict(), "a memory-plane")
     t_start = time.perf_counter()
-    st = setup(c)
-    if not os.path.exists(cfg_path):
-        atomic_write_text(cfg_path, json.dumps(c.to_dict(), indent=1))
+    st = setup(c)  # a plant the plane cannot scale is refused before the folder is claimed
+    if not resumed:
+        write_folder_config(out, c.to_dict())
     nets = _networks(st, out, log)
     results = []
     n = len(nets["cells"])

@@ -66,6 +66,7 @@ OUTPUT_FLAGS = {
     ("fingerprint", "--out"): ["fingerprint", "{data}", "--out", "{}"],
     ("identify", "--out"): ["identify", "--data", "{data}", "--out", "{}"],
     ("interchange", "--out"): ["interchange", "--quick", "--out", "{}"],
+    ("memory-plane", "--out"): ["memory-plane", "--quick", "--out", "{}"],
 }
 _NPZ_ONLY = {"collect", "import"}  # their --out must name a .npz file (another name: its own one-line refusal)
 # Commands whose message does not yet say what to give instead (their own OSError text, still one line).

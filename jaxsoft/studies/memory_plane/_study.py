@@ -142,7 +142,7 @@ def _engines(st: Setup, ckpt: str):
     from ...controllers._adaptive import DEFAULT_ADAPTIVE
     from ...controllers._registry import BuildSpec, build_controller
     from ...learn._checkpoint import load_checkpoint
-    from ...loop._sharding import padded_size, variant_mesh
+    from ...loop._sharding import padded_size
     from ..sweep._config import DEFAULT_RUNS_PER_CALL, SweepConfig, file_sha256
     from ..sweep._engine import _compiled_batch_fn, _Engine, make_engine
 
@@ -153,7 +153,7 @@ def _engines(st: Setup, ckpt: str):
                         n_targets=c.n_targets, trials=c.trials, seed=c.seed,
                         lstm={"checkpoint": ckpt, "sha256": file_sha256(ckpt)})
     hybrid = make_engine(sweep)
-    cfg, params, _ = load_checkpoint(ckpt)
+    cfg, params, _ = load_checkpoint(ckpt)  # the adaptive hybrid's network (the engine keeps its own copy)
     spec = BuildSpec(pos_scale=st.entry.position_scale, obs_dim=st.entry.obs_dim, act_dim=st.entry.act_dim,
                      network=(cfg, params))
     ctrl, ctrl_params = build_controller("adaptive", spec)
@@ -161,7 +161,7 @@ def _engines(st: Setup, ckpt: str):
     fn = _compiled_batch_fn(st.plant, ctrl, "adaptive", float(st.entry.workspace), n_traj, c.trials,
                             tuple(mesh.devices.flat))
     batch = padded_size(max(1, min(c.variants, DEFAULT_RUNS_PER_CALL // (n_traj * c.trials))), mesh.devices.size)
-    adaptive = _Engine(config=sweep, batch_variants=batch, mesh=variant_mesh(None), fn=fn,
+    adaptive = _Engine(config=sweep, batch_variants=batch, mesh=mesh, fn=fn,
                        shared=jax.tree_util.tree_map(np.asarray, ctrl_params),
                        weights=np.asarray([DEFAULT_ADAPTIVE["w0"]], np.float32), targets=hybrid.targets,
                        base_key=hybrid.base_key)

@@ -31,6 +31,7 @@ import numpy as np
 import optax
 
 from .._errors import ConfigError, DatasetError
+from ._early_stop import EarlyStopping
 from ..controllers._lstm import (
     LSTMConfig,
     LSTMParams,
@@ -166,14 +167,6 @@ def _epoch_keys(keys, epoch):
     return jax.vmap(lambda k: jax.random.fold_in(k, epoch))(keys)
 
 
-@jax.jit
-def _select(take_new, new, old):
-    """Per model (leading axis): ``new`` where ``take_new`` else ``old``."""
-    return jax.tree_util.tree_map(
-        lambda n, o: jnp.where(take_new.reshape((-1,) + (1,) * (n.ndim - 1)), n, o), new, old
-    )
-
-
 @functools.lru_cache(maxsize=16)
 def _error_fn(config: LSTMConfig, n_models: int = 1, data_per_model: bool = False):
     def err(variables_m, x, a, norm):
@@ -262,12 +255,7 @@ def train_lstm_group(
     opt_state = jax.jit(jax.vmap(tx.init))(variables)
     rates = jnp.asarray([c.dropout for c in configs], jnp.float32)
 
-    best_val = np.full(M, np.inf)
-    best_epoch = np.zeros(M, int)
-    since_best = np.zeros(M, int)
-    active = np.ones(M, bool)
-    stopped_at = np.full(M, tc.max_epochs)
-    best_vars = variables
+    stop = EarlyStopping(variables, patience=tc.patience, max_epochs=tc.max_epochs)
     histories: list[list[dict]] = [[] for _ in range(M)]
     epoch_times = []
     snapshots: dict[int, _Snapshot] = {}
@@ -285,30 +273,21 @@ def train_lstm_group(
         val = np.asarray(val_m(variables, x_va, y_va))
         train_loss = np.asarray(train_loss)
         epoch_times.append(time.perf_counter() - t0)
-        improved = active & (val < best_val)
-        best_vars = _select(jnp.asarray(improved), variables, best_vars)
-        for m in range(M):
-            if not active[m]:
-                continue
+        for m in np.flatnonzero(stop.active):  # the models still training in this epoch
             histories[m].append({"epoch": ep, "train_loss": float(train_loss[m]), "val_loss": float(val[m]),
                                  "time_s": round(epoch_times[-1], 4)})
-            if improved[m]:
-                best_val[m], best_epoch[m], since_best[m] = val[m], ep, 0
-            else:
-                since_best[m] += 1
-                if since_best[m] >= tc.patience:
-                    active[m] = False
-                    stopped_at[m] = ep
+        stop.update(ep, val, variables)
         if bar is not None:
             post = {"train": f"{float(train_loss.mean()):.4f}", "val": f"{float(val.mean()):.4f}"}
             if M > 1:
-                post["active"] = int(active.sum())
+                post["active"] = int(stop.active.sum())
             bar.set_postfix(post)
             bar.update(1)
         if ep in budgets:
-            snapshots[ep] = _Snapshot(best_vars, best_epoch.copy(), np.where(active, ep, stopped_at),
-                                      ~active, [len(h) for h in histories], time.perf_counter() - t_start)
-        if not active.any():
+            snapshots[ep] = _Snapshot(stop.best_variables, stop.best_epoch.copy(),
+                                      np.where(stop.active, ep, stop.stopped_at), stop.stopped_early,
+                                      [len(h) for h in histories], time.perf_counter() - t_start)
+        if not stop.active.any():
             break
     train_time = time.perf_counter() - t_start
     if bar is not None:
@@ -316,7 +295,8 @@ def train_lstm_group(
 
     err_m = _error_fn(base, len(configs))
     compile_est = max(0.0, epoch_times[0] - float(np.median(epoch_times))) if epoch_times else 0.0
-    final = _Snapshot(best_vars, best_epoch, stopped_at, ~active, [len(h) for h in histories], train_time)
+    final = _Snapshot(stop.best_variables, stop.best_epoch, stop.stopped_at, stop.stopped_early,
+                      [len(h) for h in histories], train_time)
 
     def results_of(snap: _Snapshot, max_epochs: int) -> list[TrainResult]:
         test_err = np.asarray(err_m(snap.best_vars, x_te, a_te, norm))

@@ -31,7 +31,8 @@ import numpy as np
 from .._errors import ConfigError, DatasetError
 from ..controllers._lstm import LSTMConfig, LSTMParams, compute_normalisation, init_lstm_params
 from ._split import TrainConfig, split_bounds
-from ._train import _build_fns, _epoch_keys, _error_fn, _select, make_windows
+from ._early_stop import EarlyStopping
+from ._train import _build_fns, _epoch_keys, _error_fn, make_windows
 
 __all__ = ["PopulationTrainResult", "train_population", "population_member", "stack_segments"]
 
@@ -219,12 +220,7 @@ def train_population(
     opt_state = jax.jit(jax.vmap(tx.init))(variables)
     rates = jnp.full((N,), config.dropout, jnp.float32)
 
-    best_val = np.full(N, np.inf)
-    best_epoch = np.zeros(N, int)
-    since_best = np.zeros(N, int)
-    active = np.ones(N, bool)
-    stopped_at = np.full(N, tc.max_epochs)
-    best_vars = variables
+    stop = EarlyStopping(variables, patience=tc.patience, max_epochs=tc.max_epochs)
     epoch_times = []
     bar = None
     if progress:
@@ -238,14 +234,8 @@ def train_population(
                                                    x_tr, y_tr)
         val = np.asarray(val_m(variables, x_va, y_va))
         epoch_times.append(time.perf_counter() - t0)
-        improved = active & (val < best_val)
-        best_vars = _select(jnp.asarray(improved), variables, best_vars)
-        best_val = np.where(improved, val, best_val)
-        best_epoch = np.where(improved, ep, best_epoch)
-        since_best = np.where(improved, 0, since_best + active)
-        newly = active & (since_best >= tc.patience)
-        stopped_at = np.where(newly, ep, stopped_at)
-        active = active & ~newly
+        stop.update(ep, val, variables)
+        active = stop.active
         if bar is not None:
             bar.set_postfix({"train": f"{float(np.mean(train_loss)):.4f}", "val": f"{float(val.mean()):.4f}",
                              "active": int(active.sum())})
@@ -259,15 +249,16 @@ def train_population(
     if bar is not None:
         bar.close()
     err_m = _error_fn(base, N, True)
+    best_vars = stop.best_variables
     test_err = np.asarray(err_m(best_vars, x_te, a_te, norms), np.float64)
     val_err = np.asarray(err_m(best_vars, x_va, a_va, norms), np.float64)
     compile_est = max(0.0, epoch_times[0] - float(np.median(epoch_times))) if epoch_times else 0.0
     return PopulationTrainResult(
         config=config,
         params=LSTMParams(variables=best_vars, norm=norms),
-        best_epoch=best_epoch.astype(int),
-        epochs_run=np.minimum(stopped_at, len(epoch_times)).astype(int),
-        stopped_early=~active,
+        best_epoch=stop.best_epoch.astype(int),
+        epochs_run=np.minimum(stop.stopped_at, len(epoch_times)).astype(int),
+        stopped_early=stop.stopped_early,
         val_error_pct=val_err,
         test_error_pct=test_err,
         split_sizes=(int(n_tr), int(n_va), int(n_te)),

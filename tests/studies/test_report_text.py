@@ -155,6 +155,45 @@ def test_side_by_side_lines_follow_the_figures():
     assert "unlike the paper" in switch_trend(_t4([1.4, 1.6, 1.8, 1.9], [1, 1, 1, 1], 1.0))
 
 
+def test_side_by_side_data_puts_each_model_beside_the_paper_and_words_each_from_its_own_figures():
+    """results.json's ``side_by_side`` (and the report's section drawn from it): a column per plant model and
+    the paper's; each model's Table 4 sentence follows its own trend, whatever the other model's."""
+    from jaxsoft.studies.reproduce._report import side_by_side
+
+    def stages(alpha0, t4_totals):
+        return {"table2": {"details": _t2(alpha0, 2.0, 2.0, 5.0, 5.0)},
+                "table3": {"details": {"alpha*-4Hz": {"A": _ms(2.0), "B": _ms(2.0)}}},
+                "table4": _t4(t4_totals, [1, 1, 1, 1], 1.0),
+                "fig5b": {"alpha_vs_alpha0_mm": 1.4, "beta_vs_alpha0_mm": 5.1}}
+
+    by_model = {"line": stages(1.25, [8.7, 6.1, 5.1, 3.9]), "quasi_static": stages(0.5, [1.4, 1.6, 1.8, 1.9])}
+    data = side_by_side(by_model, ["line", "quasi_static", "memory"])  # a model that did not run is left out
+    assert data["models"] == ["line", "quasi_static"]
+    t2 = data["tables"]["table2"]
+    assert t2["columns"] == ["row", "A (line)", "A (quasi_static)", "A (paper)", "B (line)", "B (quasi_static)",
+                             "B (paper)"]
+    assert t2["rows"][0] == ["alpha0-LSTM", "1.2 +- 1.0", "0.5 +- 1.0", "3.4 +- 2.7", "1.2 +- 1.0", "0.5 +- 1.0",
+                             "3.3 +- 1.8"]
+    assert data["tables"]["table4"]["rows"][0] == ["100", "8.7 +- 1.0", "1.4 +- 1.0", "8.7 +- 7.5"]
+    assert data["tables"]["fig5b"]["rows"][1] == ["alpha0 vs beta*", "5.10", "5.10", "5.21"]
+    assert "table1" not in data["tables"]  # no model ran Table 1
+    assert "raises the error" in data["sentences"]["table4"]["line"]
+    assert "lowers the error" in data["sentences"]["table4"]["quasi_static"]
+    assert set(data["sentences"]["table3"]) == {"line", "quasi_static"}
+    # _t2 gives the hybrid the LSTM's error: it lowers it nowhere, and the sentence says so
+    assert "lowers the LSTM's error in 0 of 4" in data["sentences"]["table2"]["line"]
+
+
+def test_hybrid_effect_follows_the_figures():
+    from jaxsoft.studies.reproduce._discussion import hybrid_effect
+
+    helps = hybrid_effect(_t2(1.0, 2.0, 1.5, 5.0, 4.0))
+    assert "on alpha* and beta* on both trajectories, as in the paper" in helps
+    assert "alpha* 25 / 25 % (paper 23 / 24 %)" in helps and "beta* 20 / 20 % (paper 37 / 40 %)" in helps
+    hurts = hybrid_effect(_t2(1.0, 2.0, 2.5, 5.0, 4.0))
+    assert "in 2 of 4 group-trajectory pairs, the paper's in all 4" in hurts and "alpha* -25 / -25 %" in hurts
+
+
 def test_beyond_section_and_json_from_recorded_study_outputs():
     """The report's "beyond the paper" part and results.json's ``beyond`` from the studies' recorded outputs
     (benchmarks/results/adaptive, benchmarks/results/controllers/controllers_study.json); and the quick

@@ -54,7 +54,7 @@ from ._config import STAGES as STAGES
 from ._config import SWITCH_STEPS as SWITCH_STEPS
 from ._config import ReproduceConfig as ReproduceConfig
 from ._closed_loops import _stage_table2, _stage_table3, _stage_table4
-from ._report import _report, _results_json
+from ._report import _report, _results_json, side_by_side
 from ._run import _json_default, _Run
 from ._config import ARM_STAGES as ARM_STAGES
 from ._config import BEYOND_COMMANDS as BEYOND_COMMANDS
@@ -194,6 +194,8 @@ def reproduce(
     res_json["plants"] = {m: {k: v for k, v in _results_json(r, {}, config).items()
                               if k in ("table1", "table2", "table3", "table4", "fig5b")}
                           for m, r in by_model.items()}
+    if len(by_model) > 1:
+        res_json["side_by_side"] = side_by_side(by_model, list(config.plant_models))
     atomic_write_text(out / "results.json", json.dumps(res_json, indent=1, default=_json_default))
     atomic_write_text(out / "report.md", _report(by_model[main], timing, config, out, by_model=by_model))
     for model in config.plant_models[1:]:

@@ -224,3 +224,23 @@ def switch_trend(t4: dict) -> str:
     like = "as in the paper" if first > last else "unlike the paper"
     return (f"switching at step {steps[0]} instead of {steps[-1]} {word} the error ({last:.2f} -> {first:.2f} %), "
             f"{like} (3.9 -> 8.7 %).")
+
+
+def hybrid_effect(details2: dict) -> str:
+    """One line: on which mismatched group and trajectory the hybrid (Table 2) lowers the LSTM's error, by how
+    much, against the paper's reductions."""
+    p = PAPER["table2"]
+    parts, lowered, total = [], 0, 0
+    for group in ("alpha*", "beta*"):
+        ours, paper = [], []
+        for traj in ("A", "B"):
+            before, after = details2[f"{group}-LSTM"][traj]["mean"], details2[f"{group}-Hybrid"][traj]["mean"]
+            lowered += after < before
+            total += 1
+            ours.append(f"{_reduction_pct(before, after):.0f}")
+            paper.append(f"{_reduction_pct(p[f'{group}-LSTM'][traj][0], p[f'{group}-Hybrid'][traj][0]):.0f}")
+        parts.append(f"{group} {' / '.join(ours)} % (paper {' / '.join(paper)} %)")
+    verdict = ("lowers the LSTM's error on alpha* and beta* on both trajectories, as in the paper"
+               if lowered == total else
+               f"lowers the LSTM's error in {lowered} of {total} group-trajectory pairs, the paper's in all {total}")
+    return f"the hybrid {verdict}; reduction A / B: " + ", ".join(parts) + "."

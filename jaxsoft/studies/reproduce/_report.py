@@ -158,64 +158,93 @@ def _cell(stats) -> str:
     return _pm(stats) if isinstance(stats, dict) else "-"
 
 
-def _side_table(title: str, rows: list[str], models: list[str], get, paper: dict, trajs=("A", "B")) -> list[str]:
-    head = "| row | " + " | ".join(f"{t} ({m})" for t in trajs for m in models + ["paper"]) + " |"
-    L = [f"### {title}", "", head, "| --- |" + " --- |" * (len(trajs) * (len(models) + 1))]
+def _table_node(columns: list[str], rows: list[list[str]]) -> dict:
+    return {"columns": columns, "rows": rows}
+
+
+def _side_rows(rows: list[str], models: list[str], get, paper: dict, trajs=("A", "B")) -> dict:
+    columns = ["row"] + [f"{t} ({m})" for t in trajs for m in models + ["paper"]]
+    out = []
     for r in rows:
-        cells = []
+        cells = [r]
         for t in trajs:
             cells += [_cell(get(m, r, t)) for m in models]
             p = paper.get(r, {})
             cells.append(_pm(p.get(t)) if isinstance(p, dict) else "-")
-        L.append(f"| {r} | " + " | ".join(cells) + " |")
-    return L + [""]
+        out.append(cells)
+    return _table_node(columns, out)
+
+
+def side_by_side(by_model: dict, models: list[str]) -> dict:
+    """Tables 1-4 and Fig. 5B with a column per plant model and the paper's beside them, and each model's
+    comparison sentences (computed from its figures): ``{"models", "tables": {name: {"columns", "rows"}},
+    "sentences": {"table3" | "table4": {model: text}}}``, the data of the report's side-by-side section and
+    of ``results.json``'s ``side_by_side``. A table some model lacks is left out."""
+    from ._discussion import hybrid_effect, rate_effect, switch_trend
+
+    models = [m for m in models if m in by_model]
+    tables: dict[str, dict] = {}
+    sentences: dict[str, dict] = {}
+    if not models:
+        return {"models": models, "tables": tables, "sentences": sentences}
+    first = by_model[models[0]]
+    t2 = lambda m, r, t: by_model[m].get("table2", {}).get("details", {}).get(r, {}).get(t)  # noqa: E731
+    rows2 = list(first.get("table2", {}).get("details", {}))
+    if rows2:
+        tables["table2"] = _side_rows(rows2, models, t2, PAPER["table2"])
+        sentences["table2"] = {m: hybrid_effect(by_model[m]["table2"]["details"]) for m in models
+                               if by_model[m].get("table2")}
+    t3 = lambda m, r, t: by_model[m].get("table3", {}).get("details", {}).get(r, {}).get(t)  # noqa: E731
+    rows3 = list(first.get("table3", {}).get("details", {}))
+    if rows3:
+        tables["table3"] = _side_rows(rows3, models, t3, PAPER["table3"])
+        sentences["table3"] = {m: rate_effect(by_model[m]["table2"]["details"], by_model[m]["table3"]["details"])
+                               for m in models if by_model[m].get("table2") and by_model[m].get("table3")}
+    if all(by_model[m].get("table4") for m in models):
+        tables["table4"] = _table_node(
+            ["switch step"] + models + ["paper"],
+            [[k] + [_pm(by_model[m]["table4"]["details"].get(k)) for m in models] + [_pm(PAPER["table4"][k])]
+             for k in first["table4"]["details"]])
+        sentences["table4"] = {m: switch_trend(by_model[m]["table4"]) for m in models}
+    if all(by_model[m].get("fig5b") for m in models):
+        tables["fig5b"] = _table_node(
+            ["figure"] + models + ["paper"],
+            [[label] + [f"{by_model[m]['fig5b'][key]:.2f}" for m in models] + [f"{PAPER['fig5b'][key]}"]
+             for key, label in (("alpha_vs_alpha0_mm", "alpha0 vs alpha*"), ("beta_vs_alpha0_mm", "alpha0 vs beta*"))])
+    if all(by_model[m].get("table1") for m in models):
+        tables["table1"] = _table_node(
+            ["configuration"] + models + ["paper"],
+            [[lab] + [f"{by_model[m]['table1']['table'][lab]['mean']:.2f}" for m in models]
+             + [f"{PAPER['table1'].get(lab, '-')}"] for lab in first["table1"]["table"]])
+    return {"models": models, "tables": tables, "sentences": sentences}
+
+
+def _markdown_table(node: dict) -> list[str]:
+    return (["| " + " | ".join(node["columns"]) + " |", "| --- |" + " --- |" * (len(node["columns"]) - 1)]
+            + ["| " + " | ".join(r) + " |" for r in node["rows"]])
+
+
+_SIDE_TITLES = {"table2": "Table 2 (error %)", "table3": "Table 3 (hybrid, error %)",
+                "table4": "Table 4 (alpha1, B, kinematics only from the switch step; error %)",
+                "fig5b": "Fig. 5B (mm)", "table1": "Table 1 (LSTM test error %)"}
 
 
 def _section_side_by_side(by_model: dict, c: ReproduceConfig) -> list[str]:
     """Tables 1-4 and Fig. 5B with a column per plant model, the paper's beside them, and what each
-    model's figures say (computed, per model)."""
-    from ._discussion import rate_effect, switch_trend
-
-    models = [m for m in c.plant_models if m in by_model]
+    model's figures say (computed, per model): :func:`side_by_side` as markdown."""
+    data = side_by_side(by_model, list(c.plant_models))
+    models = data["models"]
     L = ["## Both plant models side by side", "",
          "The same protocol on each plant model (" + "; ".join(f"**{m}**: {_MODEL_TEXT.get(m, m)}" for m in models)
          + "). Each model's full report: `report.md` (" + models[0] + ") and `"
          + "`, `".join(f"{m}/report.md" for m in models[1:]) + "`.", ""]
-    t2 = lambda m, r, t: by_model[m].get("table2", {}).get("details", {}).get(r, {}).get(t)  # noqa: E731
-    rows2 = [r for r in by_model[models[0]].get("table2", {}).get("details", {})]
-    if rows2:
-        L += _side_table("Table 2 (error %)", rows2, models, t2, PAPER["table2"])
-    t3 = lambda m, r, t: by_model[m].get("table3", {}).get("details", {}).get(r, {}).get(t)  # noqa: E731
-    rows3 = [r for r in by_model[models[0]].get("table3", {}).get("details", {})]
-    if rows3:
-        L += _side_table("Table 3 (hybrid, error %)", rows3, models, t3, PAPER["table3"])
-        for m in models:
-            if by_model[m].get("table2") and by_model[m].get("table3"):
-                L.append(f"- {m}: " + rate_effect(by_model[m]["table2"]["details"], by_model[m]["table3"]["details"]))
-        L.append("")
-    if all(by_model[m].get("table4") for m in models):
-        L += ["### Table 4 (alpha1, B, kinematics only from the switch step; error %)", "",
-              "| switch step | " + " | ".join(models) + " | paper |", "| --- |" + " --- |" * (len(models) + 1)]
-        for k in by_model[models[0]]["table4"]["details"]:
-            L.append(f"| {k} | " + " | ".join(_pm(by_model[m]["table4"]["details"].get(k)) for m in models)
-                     + f" | {_pm(PAPER['table4'][k])} |")
-        L.append("")
-        L += [f"- {m}: " + switch_trend(by_model[m]["table4"]) for m in models] + [""]
-    if all(by_model[m].get("fig5b") for m in models):
-        L += ["### Fig. 5B (mm)", "", "| figure | " + " | ".join(models) + " | paper |",
-              "| --- |" + " --- |" * (len(models) + 1)]
-        for key, label in (("alpha_vs_alpha0_mm", "alpha0 vs alpha*"), ("beta_vs_alpha0_mm", "alpha0 vs beta*")):
-            L.append(f"| {label} | " + " | ".join(f"{by_model[m]['fig5b'][key]:.2f}" for m in models)
-                     + f" | {PAPER['fig5b'][key]} |")
-        L.append("")
-    if all(by_model[m].get("table1") for m in models):
-        labels = list(by_model[models[0]]["table1"]["table"])
-        L += ["### Table 1 (LSTM test error %)", "", "| configuration | " + " | ".join(models) + " | paper |",
-              "| --- |" + " --- |" * (len(models) + 1)]
-        for lab in labels:
-            L.append(f"| {lab} | " + " | ".join(f"{by_model[m]['table1']['table'][lab]['mean']:.2f}" for m in models)
-                     + f" | {PAPER['table1'].get(lab, '-')} |")
-        L.append("")
+    for name in ("table2", "table3", "table4", "fig5b", "table1"):
+        if name not in data["tables"]:
+            continue
+        L += [f"### {_SIDE_TITLES[name]}", ""] + _markdown_table(data["tables"][name]) + [""]
+        said = data["sentences"].get(name, {})
+        if said:
+            L += [f"- {m}: {text}" for m, text in said.items()] + [""]
     return L
 
 

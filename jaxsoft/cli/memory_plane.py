@@ -42,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=None, help="trials per robot, w and trajectory (default 1)")
     parser.add_argument("--targets", type=int, default=None, help="targets per trajectory (default 400)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--networks-from", default=None, metavar="DIR",
+                        help="take the cells' fingerprints and LSTMs from the run in DIR instead of training them "
+                             "(its plant, scales, samples, LSTM, epochs and seed must be this run's; variants, "
+                             "w grid, trajectories and trials may differ)")
     parser.add_argument("--no-plot", action="store_true")
 
 
@@ -80,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     check_output(args.out, folder=True)
     try:
         config = config_from_args(args)
-        raw = run_memory_plane(config, args.out)
+        raw = run_memory_plane(config, args.out, networks_from=args.networks_from)
         result = write_outputs(raw, args.out, plot=not args.no_plot)
     except OSError as exc:
         raise CLIError(f"--out {args.out!r}: {exc.strerror or exc}") from None

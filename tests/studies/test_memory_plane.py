@@ -199,6 +199,22 @@ def test_smoke_plane_end_to_end_resumes_and_refuses_another_configuration(tmp_pa
     assert [x["errors_w"] for x in again["cells"]] == [x["errors_w"] for x in raw["cells"]]
     with pytest.raises(ConfigError, match="variants: 2 there, 3 now"):
         run_memory_plane(MemoryPlaneConfig(**{**c.to_dict(), "variants": 3}), str(out))
+    # more variants and another w grid over the same networks: nothing is trained, the networks are the first run's
+    bigger = MemoryPlaneConfig(**{**c.to_dict(), "variants": 3, "weights": (0.0, 1.0)})
+    logs = []
+    more = run_memory_plane(bigger, str(tmp_path / "bigger"), networks_from=str(out), log=logs.append)
+    assert any("taken from" in m for m in logs) and not any("trained" in m for m in logs)
+    assert [x["lstm_test_error_pct"] for x in more["cells"]] == [x["lstm_test_error_pct"] for x in raw["cells"]]
+    assert all(np.asarray(x["errors_w"]).shape == (3, 2, 1) for x in more["cells"])
+    taken = jaxsoft.load_checkpoint(tmp_path / "bigger" / more["cells"][3]["checkpoint"])[1]
+    first = jaxsoft.load_checkpoint(out / raw["cells"][3]["checkpoint"])[1]
+    for a, b in zip(jax.tree_util.tree_leaves(taken), jax.tree_util.tree_leaves(first)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(ConfigError, match="samples: 600 there, 700 now"):
+        run_memory_plane(MemoryPlaneConfig(**{**bigger.to_dict(), "samples": 700}), str(tmp_path / "other"),
+                         networks_from=str(out))
+    with pytest.raises(ConfigError, match="no memory-plane run there"):
+        run_memory_plane(bigger, str(tmp_path / "other2"), networks_from=str(tmp_path / "nothing"))
     from jaxsoft.studies.memory_plane import write_outputs
 
     res = write_outputs(again, str(out))

@@ -24,6 +24,11 @@ __all__ = ["run_memory_plane", "cell_robots", "setup"]
 #: Streams of the study's random draws (folded into the seed): training walk, fingerprint walk.
 _DATA, _FINGERPRINT = 1, 4
 
+#: The configuration fields the cells' fingerprints and LSTMs depend on; a run whose fields agree with these
+#: can take its networks from another run (``networks_from``) whatever its variants, w grid or trials.
+NETWORK_FIELDS = ("plant", "line_scales", "relaxation_scales", "samples", "lstm", "max_epochs", "patience",
+                  "fingerprint_samples", "fingerprint_max_delta", "max_delta", "seed")
+
 
 @dataclasses.dataclass
 class Setup:
@@ -74,6 +79,38 @@ def cell_robots(params, s: float, r: float):
 
 def _cell_label(s: float, r: float) -> str:
     return f"s={s:g} r={r:g}"
+
+
+def _take_networks(config: MemoryPlaneConfig, out: str, source: str, log) -> None:
+    """Copy the cells' fingerprints and LSTMs (``cells.json``, ``networks/``) of the run in ``source`` into
+    ``out``, after checking that ``source`` holds a complete set made under this configuration's
+    :data:`NETWORK_FIELDS`."""
+    import shutil
+
+    theirs_path = os.path.join(source, "config.json")
+    cells_path = os.path.join(source, "cells.json")
+    if not os.path.isfile(theirs_path) or not os.path.isfile(cells_path):
+        raise ConfigError(f"networks_from {source}: no memory-plane run there (config.json and cells.json "
+                          "are needed; its networks are written before any cell)")
+    with open(theirs_path) as fh:
+        theirs = json.load(fh)
+    ours = config.to_dict()
+    diff = {k: (theirs.get(k), ours[k]) for k in NETWORK_FIELDS if theirs.get(k) != ours[k]}
+    if diff:
+        raise ConfigError(f"networks_from {source}: its networks were made under another configuration ("
+                          + "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items()) + ")")
+    with open(cells_path) as fh:
+        doc = json.load(fh)
+    missing = [e["checkpoint"] for e in doc["cells"] if not os.path.isfile(os.path.join(source, e["checkpoint"]))]
+    if missing:
+        raise ConfigError(f"networks_from {source}: {len(missing)} checkpoint(s) missing, first {missing[0]}")
+    for e in doc["cells"]:
+        dst = os.path.join(out, e["checkpoint"])
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        shutil.copyfile(os.path.join(source, e["checkpoint"]), dst)
+    doc["networks_from"] = os.path.basename(os.path.normpath(source))
+    atomic_write_text(os.path.join(out, "cells.json"), json.dumps(doc, indent=1))
+    log(f"memory plane: {len(doc['cells'])} cells' fingerprints and LSTMs taken from {source}")
 
 
 def _networks(st: Setup, out: str, log) -> dict:
@@ -185,7 +222,7 @@ def _cell(st: Setup, out: str, entry: dict) -> dict:
             "time_s": round(time.perf_counter() - t0, 2)}
 
 
-def run_memory_plane(config: MemoryPlaneConfig, out: str, *, log=None) -> dict:
+def run_memory_plane(config: MemoryPlaneConfig, out: str, *, networks_from: str | None = None, log=None) -> dict:
     """Run (or resume) the study into ``out``; returns the combined raw results (see
     :func:`~jaxsoft.studies.memory_plane.summarise`).
 
@@ -194,9 +231,14 @@ def run_memory_plane(config: MemoryPlaneConfig, out: str, *, log=None) -> dict:
     ``out/cells/cellNNNN.json`` (the cell's variants' errors at every w and under the adaptive hybrid) as each
     is done; a second call with the same configuration skips what is there.
 
+    ``networks_from``: the folder of another run whose cells' fingerprints and LSTMs to copy instead of
+    training them (a run of more variants, another w grid or more trials over the same networks); its
+    :data:`NETWORK_FIELDS` must equal this configuration's. Ignored when ``out`` holds its own already.
+
     Raises:
-        ConfigError: ``out`` holds a run of another configuration (the fields that differ are named), or the
-            plant is not the line model.
+        ConfigError: ``out`` holds a run of another configuration (the fields that differ are named), the
+            plant is not the line model, or ``networks_from`` holds no complete set of this configuration's
+            networks (the fields that differ are named).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     c = config
@@ -204,6 +246,8 @@ def run_memory_plane(config: MemoryPlaneConfig, out: str, *, log=None) -> dict:
     resumed = check_folder_config(out, c.to_dict(), "a memory-plane")
     t_start = time.perf_counter()
     st = setup(c)  # a plant the plane cannot scale is refused before the folder is claimed
+    if networks_from is not None and not os.path.isfile(os.path.join(out, "cells.json")):
+        _take_networks(c, out, networks_from, log)
     if not resumed:
         write_folder_config(out, c.to_dict())
     nets = _networks(st, out, log)

@@ -446,3 +446,43 @@ def test_tiny_config_is_the_cli_config():
     assert cfg.lstm == {"random_init": "1-3-8", "seed": 0} and cfg.trajectories == ("A",)
     assert json.loads(json.dumps(cfg.to_dict())) == cfg.to_dict()
     assert np.isclose(cfg.period_s, 0.3)
+
+
+def _levels_summary(errors_by_level: dict, best_medians=None):
+    weights = [0.0, 0.1, 0.5, 1.0]
+    pops = {}
+    for i, (g, e) in enumerate(errors_by_level.items()):
+        pops[g] = {"n_variants": 4, "error_mean_pct_by_w": e, "error_std_over_variants_pct_by_w": [0.1] * 4,
+                   "best_w_of_population": None if e is None else weights[int(np.argmin(e))],
+                   "best_w_per_variant_counts": {}, "n_variants_nonfinite_at_every_w": 0,
+                   "best_w_per_variant_median": None if best_medians is None else best_medians[i],
+                   "n_variants_with_nonfinite_runs": 0 if e is not None else 4}
+    return {"weights": weights, "n_variants": 4 * len(pops), "populations": pops}
+
+
+def test_levels_table_reads_each_population_and_its_sentences_follow_the_figures():
+    from jaxsoft.studies.sweep import levels_table
+
+    # LSTM better than K at low memory only, best w rising with memory, the best error growing
+    t = levels_table(_levels_summary({"m=0": [1.0, 1.5, 2.0, 3.0], "m=1": [3.0, 2.5, 2.0, 2.6],
+                                      "m=2": [5.0, 4.0, 3.5, 3.0]}, best_medians=[0.0, 0.5, 1.0]))
+    assert t["rows"][0] == ["m=0", "1.00", "1.50", "3.00", "0", "1.00", "0"]
+    assert t["levels"][1]["best_w"] == 0.5 and t["levels"][2]["k_alone"] == 3.0
+    s = t["sentences"]
+    assert s["best_w"] == "The best fixed w rises from 0 (m=0) to 1 (m=2), over 0, 0.5, 1."
+    assert s["lstm_vs_k"] == "The LSTM alone is below K alone in 1 of 3 populations (m=0)."
+    assert s["w0.1_vs_best"] == "The paper's w = 0.1 gives 1.25-1.50 times the best fixed w's error."
+    assert s["best_error_trend"].startswith("The best fixed w's error grows")
+    # the opposite figures give the opposite words
+    t = levels_table(_levels_summary({"m=0": [5.0, 4.0, 3.5, 3.0], "m=1": [1.0, 1.5, 2.0, 3.0]}))
+    assert t["sentences"]["best_w"].startswith("The best fixed w falls from 1 (m=0) to 0 (m=1)")
+    assert t["sentences"]["lstm_vs_k"] == "The LSTM alone is below K alone in 1 of 2 populations (m=1)."
+    assert t["sentences"]["best_error_trend"].startswith("The best fixed w's error falls")
+    same = levels_table(_levels_summary({"a": [2.0, 1.0, 3.0, 4.0], "b": [2.0, 1.5, 3.0, 4.0]}))
+    assert same["sentences"]["best_w"] == "The best fixed w is 0.1 in every population."
+    assert same["sentences"]["lstm_vs_k"] == "The LSTM alone is below K alone in 2 of 2 populations (a, b)."
+    # a population with no finite variant has no figures and is left out of the sentences
+    gone = levels_table(_levels_summary({"a": [2.0, 1.0, 3.0, 4.0], "b": None}))
+    assert gone["rows"][1][1:] == ["-", "-", "-", "-", "-", "-"]
+    assert gone["sentences"]["best_w"] == "The best fixed w is 0.1 in every population."
+    assert "best_error_trend" not in gone["sentences"]

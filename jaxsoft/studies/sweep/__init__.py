@@ -33,6 +33,7 @@ back, summaries, plots).
 
 from ._analysis import analysis_table as analysis_table
 from ._analysis import load_errors as load_errors
+from ._analysis import levels_table as levels_table
 from ._analysis import load_table as load_table
 from ._analysis import per_variant_by_w as per_variant_by_w
 from ._analysis import plot_summary as plot_summary

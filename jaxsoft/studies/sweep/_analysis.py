@@ -224,3 +224,66 @@ def per_variant_by_w(table: dict[str, np.ndarray]) -> dict:
     filled = np.where(np.isnan(errors), np.inf, errors)
     return {"names": names, "populations": table["population"][keep][rows], "weights": weights,
             "errors": errors, "best_w": weights[np.argmin(filled, axis=1)], "params": params}
+
+
+def _at_w(weights: list, errors: list | None, w: float):
+    if errors is None:
+        return None
+    hits = [i for i, x in enumerate(weights) if abs(x - w) < 1e-9]
+    return None if not hits else float(errors[hits[0]])
+
+
+def levels_table(summary: dict) -> dict:
+    """A sweep's populations (for example the levels of ``--memory-scales``) side by side, from
+    :func:`summarise_sweep`'s summary, with sentences computed from the figures.
+
+    Returns ``{"columns", "rows", "levels": [{"population", "lstm_alone", "w0.1", "k_alone", "best_w",
+    "best_w_error", "best_w_per_variant_median"}], "sentences": {"best_w", "lstm_vs_k", "w0.1_vs_best",
+    "best_error_trend"}}``: errors in % (means over each population's finite variants; ``None`` where the
+    grid lacks that ``w`` or no variant is finite); a sentence whose figures are missing is left out. Each
+    sentence says the opposite when the figures do.
+    """
+    weights = list(summary["weights"])
+    levels = []
+    for g, s in summary["populations"].items():
+        e = s["error_mean_pct_by_w"]
+        levels.append({"population": g, "lstm_alone": _at_w(weights, e, 0.0), "w0.1": _at_w(weights, e, 0.1),
+                       "k_alone": _at_w(weights, e, 1.0), "best_w": s["best_w_of_population"],
+                       "best_w_error": None if e is None else float(min(e)),
+                       "best_w_per_variant_median": s["best_w_per_variant_median"],
+                       "variants_with_nonfinite_runs": s["n_variants_with_nonfinite_runs"]})
+    f2 = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+    fw = lambda x: "-" if x is None else f"{x:g}"  # noqa: E731
+    rows = [[x["population"], f2(x["lstm_alone"]), f2(x["w0.1"]), f2(x["k_alone"]), fw(x["best_w"]),
+             f2(x["best_w_error"]), fw(x["best_w_per_variant_median"])] for x in levels]
+    out = {"columns": ["population", "LSTM alone (w = 0)", "paper's w = 0.1", "K alone (w = 1)",
+                       "best w of the population", "best w's error", "median of each variant's best w"],
+           "rows": rows, "levels": levels, "sentences": {}}
+    said = out["sentences"]
+    done = [x for x in levels if x["best_w"] is not None]
+    if done:
+        ws = [x["best_w"] for x in done]
+        if len(set(ws)) == 1:
+            said["best_w"] = f"The best fixed w is {ws[0]:g} in every population."
+        else:
+            trend = ("falls" if all(b <= a for a, b in zip(ws, ws[1:])) else
+                     "rises" if all(b >= a for a, b in zip(ws, ws[1:])) else "moves")
+            said["best_w"] = (f"The best fixed w {trend} from {ws[0]:g} ({done[0]['population']}) to {ws[-1]:g} "
+                              f"({done[-1]['population']}), over " + ", ".join(f"{w:g}" for w in ws) + ".")
+        both = [x for x in done if x["lstm_alone"] is not None and x["k_alone"] is not None]
+        if both:
+            lstm_wins = [x["population"] for x in both if x["lstm_alone"] < x["k_alone"]]
+            said["lstm_vs_k"] = (f"The LSTM alone is below K alone in {len(lstm_wins)} of {len(both)} populations"
+                                 + (f" ({', '.join(lstm_wins)})" if lstm_wins else "") + ".")
+        paper = [x for x in done if x["w0.1"] is not None and x["best_w_error"]]
+        if paper:
+            ratios = [x["w0.1"] / x["best_w_error"] for x in paper]
+            said["w0.1_vs_best"] = (f"The paper's w = 0.1 gives {min(ratios):.2f}-{max(ratios):.2f} times the best "
+                                    "fixed w's error.")
+        errs = [x["best_w_error"] for x in done]
+        if len(errs) > 1:
+            trend = ("grows" if all(b >= a for a, b in zip(errs, errs[1:])) else
+                     "falls" if all(b <= a for a, b in zip(errs, errs[1:])) else "is not monotone")
+            said["best_error_trend"] = (f"The best fixed w's error {trend} from population to population "
+                                        f"({', '.join(f'{e:.2f}' for e in errs)} %).")
+    return out

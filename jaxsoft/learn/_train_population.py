@@ -257,7 +257,7 @@ def train_population(
         config=config,
         params=LSTMParams(variables=best_vars, norm=norms),
         best_epoch=stop.best_epoch.astype(int),
-        epochs_run=np.minimum(stop.stopped_at, len(epoch_times)).astype(int),
+        epochs_run=stop.epochs_run(len(epoch_times)).astype(int),
         stopped_early=stop.stopped_early,
         val_error_pct=val_err,
         test_error_pct=test_err,

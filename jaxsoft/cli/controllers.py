@@ -23,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=None, help="alpha0 samples for training (default 20000)")
     parser.add_argument("--lstm", default=None, help="LSTM as a Table 1 label (default 4-10-128-0.1)")
     parser.add_argument("--gru", default=None, help="GRU label (default gru-4-10-128-0.1)")
+    parser.add_argument("--stream", default=None,
+                        help="streaming LSTM label (default stream-4-10-128-0.1: its state carried from tick to tick)")
     parser.add_argument("--max-epochs", type=int, default=None)
     parser.add_argument("--trials", type=int, default=None)
     parser.add_argument("--sections", default=None, help="comma-separated subset of table,window,rate,cost")
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from ..studies._controllers_study import ControllersStudyConfig, run_controllers_study
 
     overrides = {"seed": args.seed}
-    for flag, field in (("samples", "n_samples"), ("lstm", "lstm"), ("gru", "gru"), ("max_epochs", "max_epochs"),
+    for flag, field in (("samples", "n_samples"), ("lstm", "lstm"), ("gru", "gru"), ("stream", "stream"), ("max_epochs", "max_epochs"),
                         ("trials", "trials")):
         if getattr(args, flag) is not None:
             overrides[field] = getattr(args, flag)

@@ -37,7 +37,8 @@ def table_comparisons(table: dict) -> list[str]:
     for name, r in rows.items():
         if not name.startswith("Hybrid "):
             continue
-        net = name.split()[1].split("+")[0]
+        net = name.removeprefix("Hybrid ").rsplit("+", 1)[0]  # "LSTM", "GRU", "streaming LSTM"
+        net = net if net in rows else net[:1].upper() + net[1:]
         h, n = _mean_of(r, keys), _mean_of(rows.get(net, {}), keys)
         if h is None or n is None:
             continue

@@ -51,8 +51,12 @@ __all__ = ["ControllersStudyConfig", "run_controllers_study", "combine_controlle
 GROUPS = {"alpha0": ("alpha0",), "alpha*": ALPHAS, "beta*": BETAS}
 SECTIONS = ("table", "window", "rate", "cost")
 #: Rows of the table (and of the cost section), in order.
-ROWS = ("LSTM", "GRU", "K", "Jacobian", "ARX", "Hybrid LSTM+K", "Hybrid LSTM+Jacobian", "Hybrid LSTM+ARX",
-        "Hybrid GRU+K", "CC")
+ROWS = ("LSTM", "Streaming LSTM", "GRU", "K", "Jacobian", "ARX", "Hybrid LSTM+K", "Hybrid LSTM+Jacobian",
+        "Hybrid LSTM+ARX", "Hybrid streaming LSTM+K", "Hybrid GRU+K", "CC")
+#: The offline networks: the study's name of each, and the rows that use it.
+NETWORK_ROWS = {"LSTM": ("LSTM", "Hybrid LSTM+K", "Hybrid LSTM+Jacobian", "Hybrid LSTM+ARX"),
+                "Streaming LSTM": ("Streaming LSTM", "Hybrid streaming LSTM+K"),
+                "GRU": ("GRU", "Hybrid GRU+K")}
 #: The paper's Table 4 (alpha1, trajectory B, kinematics only from the switch step), mean and std in %.
 PAPER_TABLE4 = {"100": (8.7, 7.5), "200": (6.1, 5.6), "300": (5.1, 3.9), "350": (3.9, 2.5)}
 PAPER_TABLE4_HYBRID = 4.1
@@ -68,7 +72,9 @@ class ControllersStudyConfig:
         seed: master seed (dataset, training, plant noise).
         n_samples: samples collected from alpha0 for the networks and the CC identification.
         period_s: control period of data collection and of the table (s).
-        lstm, gru: the offline networks, as Table 1 labels (``gru-`` prefix for the GRU).
+        lstm, stream, gru: the offline networks, as Table 1 labels (``stream-`` prefix for the streaming LSTM,
+            which carries its state from tick to tick and so can hold memory older than its window; ``gru-``
+            for the GRU).
         max_epochs, patience: training budget of each network (Adam 1e-3, batch 64).
         trials: trials per robot and trajectory.
         n_targets: targets of trajectories A and B.
@@ -91,6 +97,7 @@ class ControllersStudyConfig:
     period_s: float = 0.3
     lstm: str = "4-10-128-0.1"
     gru: str = "gru-4-10-128-0.1"
+    stream: str = "stream-4-10-128-0.1"
     max_epochs: int = 8
     patience: int = 5
     trials: int = 3
@@ -125,8 +132,10 @@ class ControllersStudyConfig:
                 raise ConfigError(f"controllers study field '{name}' must be an integer >= 1, got {v!r}")
         if not (np.isfinite(self.period_s) and self.period_s > 0):
             raise ConfigError(f"controllers study field 'period_s' must be > 0, got {self.period_s!r}")
-        if LSTMConfig.from_label(self.lstm).cell != "lstm" or LSTMConfig.from_label(self.gru).cell != "gru":
-            raise ConfigError(f"'lstm' must name an LSTM and 'gru' a GRU (gru-...), got {self.lstm!r}, {self.gru!r}")
+        lstm, gru, stream = (LSTMConfig.from_label(x) for x in (self.lstm, self.gru, self.stream))
+        if lstm.cell != "lstm" or lstm.streaming or gru.cell != "gru" or not stream.streaming:
+            raise ConfigError(f"'lstm' must name a window LSTM, 'gru' a GRU (gru-...) and 'stream' a streaming LSTM "
+                              f"(stream-...), got {self.lstm!r}, {self.gru!r}, {self.stream!r}")
         bad_rows = [r for r in self.rows if r not in ROWS]
         if bad_rows or not self.rows:
             raise ConfigError(f"controllers study field 'rows' must list controllers from {', '.join(ROWS)}, "
@@ -144,7 +153,8 @@ class ControllersStudyConfig:
 
     @classmethod
     def quick_config(cls, **overrides) -> "ControllersStudyConfig":
-        base = dict(quick=True, n_samples=1200, lstm="1-10-32-0.1", gru="gru-1-10-32-0.1", max_epochs=3, trials=1,
+        base = dict(quick=True, n_samples=1200, lstm="1-10-32-0.1", gru="gru-1-10-32-0.1",
+                    stream="stream-1-10-32-0.1", max_epochs=3, trials=1,
                     cost_batch=16, cost_repeats=3, cc_steps=300)
         base.update(overrides)
         return cls(**base)
@@ -276,7 +286,7 @@ def _controllers(c, nets, cc) -> dict[str, tuple]:
     from ..controllers._lstm import LSTMController
 
     out = {}
-    for net in ("LSTM", "GRU"):
+    for net in ("LSTM", "Streaming LSTM", "GRU"):
         if net in nets:
             out[net] = (LSTMController(nets[net][0]), nets[net][1])
     for name in ("K", "Jacobian", "ARX"):
@@ -284,6 +294,8 @@ def _controllers(c, nets, cc) -> dict[str, tuple]:
     if "LSTM" in nets:
         for name in ("K", "Jacobian", "ARX"):
             out[f"Hybrid LSTM+{name}"] = _hybrid(nets["LSTM"], online_controller(name))
+    if "Streaming LSTM" in nets:
+        out["Hybrid streaming LSTM+K"] = _hybrid(nets["Streaming LSTM"], online_controller("K"))
     if "GRU" in nets:
         out["Hybrid GRU+K"] = _hybrid(nets["GRU"], online_controller("K"))
     if cc is not None:
@@ -418,7 +430,7 @@ def _section_cost(c, controllers) -> dict:
 
 def _networks_needed(c: ControllersStudyConfig) -> set[str]:
     """The offline networks the configured rows and sections use (the window and rate studies use the LSTM)."""
-    need = {n for n in ("LSTM", "GRU") if any(n in row.replace("+", " ").split() for row in c.rows)}
+    need = {n for n, rows in NETWORK_ROWS.items() if set(rows) & set(c.rows)}
     if {"window", "rate"} & set(c.sections):
         need.add("LSTM")
     return need
@@ -430,7 +442,7 @@ def _networks(c: ControllersStudyConfig, model: str, positions, actions, lstm, c
     from ..learn._train import evaluate
 
     nets, networks = {}, {}
-    for name, label in (("LSTM", c.lstm), ("GRU", c.gru)):
+    for name, label in (("LSTM", c.lstm), ("Streaming LSTM", c.stream), ("GRU", c.gru)):
         if name not in _networks_needed(c):
             continue
         if name == "LSTM" and lstm is not None:
@@ -446,7 +458,7 @@ def _networks(c: ControllersStudyConfig, model: str, positions, actions, lstm, c
         if checkpoint_dir is not None:
             from ..learn._checkpoint import save_checkpoint
 
-            save_checkpoint(f"{checkpoint_dir}/{model}/{name.lower()}.msgpack", res.config, res.params,
+            save_checkpoint(f"{checkpoint_dir}/{model}/{name.lower().replace(' ', '_')}.msgpack", res.config, res.params,
                             extra={**res.summary(), "plant_model": model})
         networks[name] = {"label": label, "test_error_pct": round(res.test_error_pct, 3),
                           "val_error_pct": round(res.val_error_pct, 3), "epochs_run": res.epochs_run,

@@ -354,7 +354,9 @@ def test_sweep_params_of_a_hybrid_with_the_jacobian_in_place_of_k():
                                              "quasi_static, got ('memory', 'elastic') (unknown: 'elastic')")),
     ("plant_models", ("memory", "memory"), "'plant_models' must list distinct plant models"),
     ("plant_models", (), "'plant_models' must list distinct plant models"),
-    ("rows", ("K", "PID"), "'rows' must list controllers from LSTM, GRU, K"),
+    ("rows", ("K", "PID"), "'rows' must list controllers from LSTM, Streaming LSTM, GRU, K"),
+    ("stream", "4-10-128-0.1", "'stream' a streaming LSTM (stream-...)"),
+    ("lstm", "stream-4-10-128-0.1", "'lstm' must name a window LSTM"),
 ])
 def test_study_config_errors_name_the_field(field, value, needle):
     from jaxsoft._errors import ConfigError
@@ -449,6 +451,26 @@ def test_report_has_one_table_per_model_and_computed_comparisons(tiny_study):
     up = sum(beta(rows, n) > beta(qs_rows, n) for n in rows)
     assert "## line vs quasi_static" in md
     assert f"{up} of {len(rows)} controllers have a higher error on line than on quasi_static" in md
+
+
+@pytest.mark.slow
+def test_streaming_lstm_rows_train_their_own_network_and_run_alone_and_in_the_hybrid():
+    """The streaming LSTM (its state carried from tick to tick) is a network of its own: trained by truncated
+    BPTT on the model's alpha0 data, run alone and under the hybrid with K; the report compares the hybrid
+    with the streaming LSTM alone."""
+    from jaxsoft.studies._controllers_report import table_comparisons
+    from jaxsoft.studies._controllers_study import run_controllers_study
+
+    r = run_controllers_study(_tiny_study(plant_models=("quasi_static",), sections=("table",),
+                                          rows=("Streaming LSTM", "Hybrid streaming LSTM+K"), stream="stream-1-3-8-0"))
+    rec = r["plants"]["quasi_static"]
+    assert list(rec["networks"]) == ["Streaming LSTM"] and rec["networks"]["Streaming LSTM"]["label"] == "stream-1-3-8-0"
+    rows = rec["table"]["rows"]
+    assert list(rows) == ["Streaming LSTM", "Hybrid streaming LSTM+K"]
+    assert all(np.isfinite(v["mean"]) for row in rows.values() for v in row.values())
+    assert rows["Streaming LSTM"]["beta* A"] != rows["Hybrid streaming LSTM+K"]["beta* A"]
+    said = " ".join(table_comparisons(rec["table"]))
+    assert "Hybrid streaming LSTM+K on beta*:" in said and "the Streaming LSTM alone" in said
 
 
 def test_combined_results_of_single_model_runs_keep_each_model():

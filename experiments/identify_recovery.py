@@ -10,7 +10,11 @@ or within the stated tolerance (0.3 on a log- or logit-coordinate, 0.05 on a tan
 offset), the criterion of ``tests/identify/test_identify_fit.py``; the parameters the fit flags as not
 identifiable are listed apart, not judged.
 
-    python experiments/identify_recovery.py [--samples 5000] [--quick] [--only fast-weak,...] [--out FILE]
+    python experiments/identify_recovery.py [--samples 5000] [--quick] [--only fast-weak,...] [--starts 1,0.5,2]
+        [--out FILE]
+
+``--starts``: the fit's starting points as factors on the valve conductance (``FitConfig.start_valve_scales``;
+default the fit's own).
 
 Writes one JSON record (per robot: each identifiable parameter's truth, fit and sd, the misses, the flagged
 ones, the held-out errors, the wall time) as each robot finishes; a second call skips the robots already in it.
@@ -72,19 +76,24 @@ def judge(doc_parameters: dict, z_true: dict) -> dict:
     return {"parameters": rows, "misses": misses, "recovered": len(rows) - len(misses), "judged": len(rows)}
 
 
-def run_one(kind: str, samples: int, quick: bool) -> dict:
+def run_one(kind: str, samples: int, quick: bool, starts: tuple | None = None) -> dict:
+    import dataclasses
+
     import jax
     import numpy as np
 
     import jaxsoft
-    from jaxsoft.identify import identify
+    from jaxsoft.identify import FULL, QUICK, identify
     from jaxsoft.identify._coords import ObservationMap, flat_names, to_fit
 
     robot = hidden_robot(kind)
     plant = jaxsoft.FourChamberRobot(period_s=0.3, model="memory")
     a, p = jaxsoft.collect(plant, robot, jax.random.PRNGKey(5), n_samples=samples)
     t0 = time.perf_counter()
-    res = identify(np.asarray(p), np.asarray(a), period_s=0.3, model="memory", quick=quick,
+    config = QUICK if quick else FULL
+    if starts is not None:
+        config = dataclasses.replace(config, start_valve_scales=tuple(starts))
+    res = identify(np.asarray(p), np.asarray(a), period_s=0.3, model="memory", quick=quick, config=config,
                    log=lambda s: print(f"[{kind} {time.perf_counter() - t0:7.1f} s] {s}", file=sys.stderr, flush=True))
     wall = time.perf_counter() - t0
     doc = res.to_json()
@@ -94,7 +103,7 @@ def run_one(kind: str, samples: int, quick: bool) -> dict:
     return {"kind": kind, "valve_conductance_scale": KINDS[kind][0], "relaxation_scale": KINDS[kind][1],
             "seed": KINDS[kind][2], **judge(doc["parameters"], z_true),
             "non_identifiable": doc["non_identifiable"], "solver_steps": doc["fit"]["steps"],
-            "converged": doc["fit"]["converged"],
+            "converged": doc["fit"]["converged"], "starts": doc["fit"].get("starts", []),
             "prediction_pct": {k: {m: v[m] for m in ("free_run_pct", "k_step_pct")} for k, v in doc["prediction"].items()},
             "wall_s": round(wall, 1), "load_average_after": list(os.getloadavg())}
 
@@ -104,6 +113,7 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=int, default=5000)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--only", default=",".join(KINDS))
+    parser.add_argument("--starts", default=None, help="valve-conductance factors of the fit's starting points")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "identify" / "recovery_5000.json"))
     args = parser.parse_args(argv)
     kinds = [k.strip() for k in args.only.split(",") if k.strip()]
@@ -119,7 +129,8 @@ def main(argv=None) -> int:
         if kind in record["robots"]:
             continue
         load0 = list(os.getloadavg())
-        r = run_one(kind, args.samples, args.quick)
+        starts = None if args.starts is None else tuple(float(x) for x in args.starts.split(","))
+        r = run_one(kind, args.samples, args.quick, starts)
         r["load_average_before"] = load0
         record["robots"][kind] = r
         out.parent.mkdir(parents=True, exist_ok=True)

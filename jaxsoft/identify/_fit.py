@@ -70,6 +70,13 @@ class FitConfig:
             body length held fixed the scale is nearly degenerate with the gains over the stiffness (the tip
             moves ``scale L gain p / k``), which only the stiffening's curvature tells apart.
         k_step: horizon of the k-step prediction error (periods).
+        start_valve_scales: starting points of the fit, as factors on the base robot's valve conductance (how
+            fast the orifices fill the chambers, which a recording only weakly tells apart from a faster body
+            or a shorter delay): with more than one, the solver runs ``screen_steps`` steps from each (all in
+            one vmapped program) and goes on from the one whose loss is lowest. Models without valves start
+            once.
+        screen_steps: solver steps from each starting point before the best one is chosen (fewer than
+            ``max_steps``; the rest continue from the chosen one).
     """
 
     windows: int = 40
@@ -82,6 +89,8 @@ class FitConfig:
     flat_loading: float = 0.1
     k_step: int = 5
     fit_scale: bool = False
+    start_valve_scales: tuple = (1.0,)
+    screen_steps: int = 8
 
 
 #: The full fit (``jaxsoft identify``) and the quick one (``--quick``, tests).
@@ -201,6 +210,7 @@ class FitResult:
     residuals: np.ndarray
     steps: int
     converged: bool
+    starts: tuple = ()
 
 
 def initial_guess(plant, base, actions, positions, n_train, simulate_fn, fit_scale: bool = False) -> ObservationMap:
@@ -229,6 +239,7 @@ def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, mo
               log: Callable[[str], None] = lambda s: None) -> tuple[FitResult, Callable]:
     """Fit the plant to checked data (:func:`check_data`); return the :class:`FitResult` and the compiled
     free-run simulator ``(params, actions) -> positions`` (plant frame), reused for the evaluation."""
+    _check_starts(config)
     layout = default_layout(actions.shape[1]) if layout is None else layout
     base = (_params(n_chambers=layout.n_chambers) if base is None
             else jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), base))
@@ -245,17 +256,20 @@ def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, mo
     args = (base, jnp.asarray(acts, jnp.float32), jnp.asarray(targets, jnp.float32))
     resid = lambda z, a: _residuals(z, a, plant=plant, warmup=config.warmup)  # noqa: E731
 
-    @jax.jit
-    def solve(z0, args):
-        solver = optx.LevenbergMarquardt(rtol=config.rtol, atol=1e-6)
-        sol = optx.least_squares(resid, solver, z0, args, max_steps=config.max_steps, throw=False,
-                                 options={"jac": "fwd"})
-        return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
+    def solver_of(max_steps: int):
+        def solve(z0, args):
+            solver = optx.LevenbergMarquardt(rtol=config.rtol, atol=1e-6)
+            sol = optx.least_squares(resid, solver, z0, args, max_steps=max_steps, throw=False,
+                                     options={"jac": "fwd"})
+            return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
+        return solve
 
     log(f"Levenberg-Marquardt on {len(starts)} windows of {config.window} periods (warm-up {config.warmup}), "
         f"{sum(int(np.prod(np.shape(v))) for v in z0.values())} coordinates, at most {config.max_steps} steps "
         "(compiling, then solving)")
-    z, steps, ok = solve(z0, args)
+    z0, spent, tried = _screen_starts(z0, args, resid, solver_of, config, log)
+    z, steps, ok = jax.jit(solver_of(config.max_steps - spent))(z0, args)
+    steps = int(steps) + spent
     log(f"solver: {int(steps)} steps, {'converged' if bool(ok) else 'stopped at the step limit'}; "
         "Jacobian at the optimum")
     params, obs = from_fit(z, base)
@@ -271,7 +285,38 @@ def fit_plant(actions: np.ndarray, positions: np.ndarray, *, period_s: float, mo
     r = jax.jit(resid)(z, args)
     return FitResult(params=params, observation_map=obs, z=jax.tree_util.tree_map(np.asarray, z),
                      labels=flat_names(z), jacobian=np.asarray(jac, np.float64), residuals=np.asarray(r, np.float64),
-                     steps=int(steps), converged=bool(ok)), sim
+                     steps=int(steps), converged=bool(ok), starts=tried), sim
+
+
+def _check_starts(config: FitConfig) -> None:
+    scales = tuple(config.start_valve_scales)
+    if not scales or any(not (isinstance(x, (int, float, np.floating)) and np.isfinite(x) and x > 0) for x in scales):
+        raise ConfigError(f"start_valve_scales must be positive factors, got {config.start_valve_scales!r}")
+    if len(scales) > 1 and not 0 < int(config.screen_steps) < int(config.max_steps):
+        raise ConfigError(f"screen_steps must lie in 1 .. max_steps - 1 ({config.max_steps - 1}), "
+                          f"got {config.screen_steps}")
+
+
+def _screen_starts(z0: dict, args, resid, solver_of, config: FitConfig, log) -> tuple[dict, int, tuple]:
+    """``(z, steps spent, starts)``: with several ``config.start_valve_scales`` (and a fitted valve
+    conductance), ``screen_steps`` solver steps from each starting point in one vmapped program, and the
+    end point whose loss (sum of squared residuals) is lowest; ``starts`` lists each start's factor and loss.
+    Otherwise ``z0`` itself, no step spent."""
+    scales = tuple(float(x) for x in config.start_valve_scales)
+    if len(scales) == 1 and scales[0] == 1.0 or "valve_conductance" not in z0:
+        return z0, 0, ()
+    shift = jnp.log(jnp.asarray(scales, jnp.float32))
+    z0s = {k: (jnp.stack([v + d for d in shift]) if k == "valve_conductance"
+               else jnp.broadcast_to(v, (len(scales),) + jnp.shape(v))) for k, v in z0.items()}
+    screen = jax.jit(jax.vmap(solver_of(int(config.screen_steps)), in_axes=(0, None)))
+    zs, _, _ = screen(z0s, args)
+    losses = np.asarray(jax.jit(jax.vmap(lambda z: jnp.sum(resid(z, args) ** 2)))(zs), np.float64)
+    best = int(np.argmin(np.where(np.isfinite(losses), losses, np.inf)))
+    tried = tuple({"valve_scale": x, "loss_mm2": float(v), "chosen": i == best}
+                  for i, (x, v) in enumerate(zip(scales, losses)))
+    log(f"{len(scales)} starts (valve conductance x " + ", ".join(f"{x:g}" for x in scales) + f"), {config.screen_steps} "
+        "steps each: losses " + ", ".join(f"{v:.4g}" for v in losses) + f" mm^2; going on from x {scales[best]:g}")
+    return {k: v[best] for k, v in zs.items()}, int(config.screen_steps), tried
 
 
 def uncertainty(fit: FitResult, flat_rtol: float, flat_loading: float = 0.1) -> dict:

@@ -179,6 +179,7 @@ def identify(positions, actions, *, period_s: float, model: str = "memory", quic
            "twin": fingerprint([(a, twin_positions)], period_s=period_s, holdout=config.holdout)}
     walls["fingerprints"] = time.perf_counter() - t3
     fit_info = {"steps": fit.steps, "converged": fit.converged, "max_steps": config.max_steps,
+                "starts": list(fit.starts),
                 "sigma_mm": unc["sigma_mm"], "n_residuals": unc["n_residuals"], "n_coordinates": unc["n_coordinates"],
                 "singular_values": unc["singular_values"], "flat_rtol": unc["flat_rtol"],
                 "flat_directions": unc["flat_directions"], "config": dataclasses.asdict(config),

@@ -259,3 +259,16 @@ def test_cli_bad_flags_exit_2(argv, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error" in err[0]
+
+
+def test_goals_text_says_met_or_not_met_from_the_figures():
+    from jaxsoft.studies.adapt._study import goals_text
+
+    good = {"goals": {"adaptive_le_oracle": True, "adaptive_over_oracle": 0.95, "adaptive_lt_w0.1_every_named": True,
+                      "alpha0_ratio_to_best_fixed": 0.97, "alpha0_within_5pct_of_best_fixed": True}}
+    bad = {"goals": {"adaptive_le_oracle": False, "adaptive_over_oracle": 1.2, "adaptive_lt_w0.1_every_named": False,
+                     "alpha0_ratio_to_best_fixed": 1.1, "alpha0_within_5pct_of_best_fixed": False}}
+    assert goals_text(good) == ("Adaptive / oracle = 0.950 (goal <= 1: met); below w = 0.1 on every named robot: yes; "
+                                "alpha0 adaptive / best fixed = 0.970 (goal <= 1.05: met).")
+    assert "(goal <= 1: not met)" in goals_text(bad) and "named robot: no" in goals_text(bad)
+    assert "(goal <= 1.05: not met)" in goals_text(bad)

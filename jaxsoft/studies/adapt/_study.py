@@ -118,11 +118,22 @@ def beyond_summary(result: dict) -> dict:
     return out
 
 
+def goals_text(result: dict) -> str:
+    """The study's three goals against its figures, in words (each "met" or "not met" from the numbers): the
+    adaptive hybrid at or below the hindsight oracle, below w = 0.1 on every named robot, and on alpha0 within
+    5 % of alpha0's best fixed w."""
+    g = result["goals"]
+    return (f"Adaptive / oracle = {g['adaptive_over_oracle']:.3f} (goal <= 1: {'met' if g['adaptive_le_oracle'] else 'not met'}); "
+            f"below w = 0.1 on every named robot: {'yes' if g['adaptive_lt_w0.1_every_named'] else 'no'}; "
+            + (f"alpha0 adaptive / best fixed = {g['alpha0_ratio_to_best_fixed']:.3f} (goal <= 1.05: "
+               f"{'met' if g['alpha0_within_5pct_of_best_fixed'] else 'not met'})." if "alpha0_ratio_to_best_fixed" in g
+               else ""))
+
+
 def beyond_markdown(result: dict, figure: str | None = "adapt_w.png") -> list[str]:
     """Lines of the report's "Beyond the paper" section from a study result (every figure from the dict)."""
     f = lambda d: f"{d['mean']:.2f} +- {d['std']:.2f}" if "std" in d else f"{d['mean']:.2f}"
     c = result["config"]
-    g = result["goals"]
     lines = [
         "## Beyond the paper: an online weight",
         "",
@@ -140,10 +151,7 @@ def beyond_markdown(result: dict, figure: str | None = "adapt_w.png") -> list[st
         "",
         *([f"{result['robots_nonfinite']} of the {c['variants']} variants diverged under some controller: counted, "
            f"not averaged (the table is over the other {result['robots']})."] if result.get("robots_nonfinite") else []),
-        f"Adaptive / oracle = {g['adaptive_over_oracle']:.3f} (goal <= 1: {'met' if g['adaptive_le_oracle'] else 'not met'}); "
-        f"below w = 0.1 on every named robot: {'yes' if g['adaptive_lt_w0.1_every_named'] else 'no'}; "
-        + (f"alpha0 adaptive / best fixed = {g['alpha0_ratio_to_best_fixed']:.3f} (goal <= 1.05: "
-           f"{'met' if g['alpha0_within_5pct_of_best_fixed'] else 'not met'})." if "alpha0_ratio_to_best_fixed" in g else ""),
+        goals_text(result),
         "",
         "| robot | LSTM | w = 0.1 | its best fixed w | adaptive |",
         "| --- | --- | --- | --- | --- |",

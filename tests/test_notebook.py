@@ -33,7 +33,7 @@ def test_notebook_on_a_sweep_output_agrees_with_the_sweep_summary(tmp_path_facto
     assert got["kind"] == "sweep" and got["variants"] == ref["n_variants"] and got["weights"] == ref["weights"]
     assert got["elastica_study"] is None and got["streaming"] is None  # neither study in a sweep folder
     assert got["identify"] is None and got["memory_fingerprints"] is None and got["interchange"] is None
-    assert got["memory_plane"] is None
+    assert got["memory_plane"] is None and got["plant_models"] is None
     for g, s in ref["populations"].items():
         assert got["best_w_of_population"][g] == s["best_w_of_population"]
         assert {f"{float(k):g}": v for k, v in got["best_w_counts"][g].items()} == s["best_w_per_variant_counts"]
@@ -53,7 +53,10 @@ def _fake_reproduce(out: Path) -> None:
     arms = [{"E_pa": e, "nu": nu, "Hybrid": st(2.0 + e / 1e4), "CC": st(3.0), "LSTM": st(4.0 + nu)}
             for e in (5e3, 15e3) for nu in (0.25, 0.75)]
     (out / "stages" / "sim_study.json").write_text(json.dumps({"stage": "sim_study", "result": {"per_arm": arms}}))
-    (out / "results.json").write_text("{}")
+    t2 = lambda a, b: {"alpha0-LSTM": {"A": st(a), "B": st(a + 0.5)}, "beta*-Hybrid": {"A": st(b), "B": st(b + 0.5)}}  # noqa: E731
+    (out / "results.json").write_text(json.dumps({
+        "plants": {"line": {"table2": t2(1.5, 2.0)}, "quasi_static": {"table2": t2(1.0, 6.0)}},
+        "side_by_side": {"sentences": {"table2": {"line": "the hybrid lowers it", "quasi_static": "it does too"}}}}))
     rods = [{"E_pa": e, "nu": nu, "Hybrid": st(2.0), "CC": st(3.0 + nu), "Adaptive": st(1.5)}
             for e in (5e3, 15e3) for nu in (0.25, 0.75)]
     fid = [{"analytic_base": 5.0, "analytic_midpoint": 3.0, "fitted": 1.0 + i} for i in range(4)]
@@ -131,7 +134,12 @@ def _fake_interchange(folder: Path) -> dict:
 @pytest.mark.slow
 def test_notebook_on_a_reproduce_output(tmp_path, monkeypatch):
     _fake_reproduce(tmp_path / "repro")
-    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=9)
+    got = _execute(tmp_path / "repro", tmp_path / "fig", monkeypatch, n_images=10)
+    assert got["plant_models"] == {"line": {"A": {"alpha0-LSTM": 1.5, "beta*-Hybrid": 2.0},
+                                            "B": {"alpha0-LSTM": 2.0, "beta*-Hybrid": 2.5}},
+                                   "quasi_static": {"A": {"alpha0-LSTM": 1.0, "beta*-Hybrid": 6.0},
+                                                    "B": {"alpha0-LSTM": 1.5, "beta*-Hybrid": 6.5}}}
+    assert (tmp_path / "fig" / "plant_models_table2.png").stat().st_size > 5000
     plane = json.loads((tmp_path / "repro" / "memory_plane" / "memory_plane.json").read_text())["summary"]
     want = {x["label"]: {"k_over_best": pytest.approx(x["k_over_best"]), "best_w": x["best_w"]} for x in plane["cells"]}
     assert got["memory_plane"] == want and len(want) == 4

@@ -24,6 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plant model to fit (default memory; line: with the pneumatic line's lag and a third "
                              "relaxation branch, three more parameters)")
     parser.add_argument("--quick", action="store_true", help="small sizes (a first look, tests)")
+    parser.add_argument("--starts", default=None, metavar="F,F,...",
+                        help="start the fit from the base robot with its valve conductance times each factor (e.g. "
+                             "1,0.5,2 when the rig's pneumatics may be twice as fast or slow), a few solver steps "
+                             "from each, then on from the best; default one start")
     parser.add_argument("--no-lstm", action="store_true", help="skip the LSTM forward model baseline")
     parser.add_argument("--name", default="twin", help="the twin's name in twin.json (default twin)")
     parser.add_argument("--json", action="store_true", help="print identify.json's content instead of the report")
@@ -68,15 +72,26 @@ def run(args: argparse.Namespace) -> int:
 
     ds = load_dataset(data)
     layout = parse_layout(args.chambers, args.chamber_rule, ds.actions.shape[1])
+    config = QUICK if args.quick else FULL
+    if args.starts is not None:
+        import dataclasses
+
+        from .._values import parse_values
+
+        config = dataclasses.replace(config, start_valve_scales=tuple(
+            parse_values(args.starts, "--starts", low=0.0, strict_low=True)))
+        from ..identify._fit import _check_starts
+
+        _check_starts(config)
     # before any work
-    check_data(ds.positions, ds.actions, ds.period_s, args.model, QUICK if args.quick else FULL, layout)
+    check_data(ds.positions, ds.actions, ds.period_s, args.model, config, layout)
     t0 = time.perf_counter()
     say = (lambda s: None) if args.json else (
         lambda s: print(f"[{time.perf_counter() - t0:7.1f} s] {s}", file=sys.stderr, flush=True))
     say(f"{data.name}: {ds.n_samples} samples at {ds.period_s:g} s, {ds.actions.shape[1]} actions; "
         f"plant: {layout.describe()}")
     result = identify(ds.positions, ds.actions, period_s=ds.period_s, model=args.model, quick=args.quick,
-                      baselines=not args.no_lstm, layout=layout, log=say)
+                      config=config, baselines=not args.no_lstm, layout=layout, log=say)
     command = "jaxsoft identify " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["identify"] else None
     files = write_outputs(result, args.out, data_path=str(data), command=command, name=args.name)
     if args.json:

@@ -196,7 +196,8 @@ def test_cli_refuses_missing_data_and_a_layout_the_actuators_do_not_fit(tmp_path
     jaxsoft.save_dataset(tmp_path / "three.npz", a, p, robot="sorolex-like", period_s=0.3)
     for flags, match in ((["--chambers", "0,90,180,270", "--chamber-rule", "pairs"], "the data has 3 actuators"),
                          (["--chambers", "0,120,240", "--chamber-rule", "pairs"], "even number of chambers"),
-                         (["--chambers", "0,x"], "comma-separated angles")):
+                         (["--chambers", "0,x"], "comma-separated angles"),
+                         (["--starts", "1,0"], "--starts"), (["--starts", "1,x"], "--starts")):
         assert main(["identify", "--data", str(tmp_path / "three.npz"), "--out", str(tmp_path / "o"), *flags]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[-1], (flags, err)

@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
     parser.add_argument("--out", default=None,
                         help="folder for controllers.json, controllers.md and the networks' checkpoints "
-                             "(<model>/lstm.msgpack, <model>/gru.msgpack)")
+                             "(<model>/lstm.msgpack, <model>/streaming_lstm.msgpack, <model>/gru.msgpack)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--samples", type=int, default=None, help="alpha0 samples for training (default 20000)")
     parser.add_argument("--lstm", default=None, help="LSTM as a Table 1 label (default 4-10-128-0.1)")

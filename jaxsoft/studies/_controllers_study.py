@@ -506,7 +506,7 @@ def run_controllers_study(config: ControllersStudyConfig | None = None, *, datas
             (e.g. reproduce's); a model missing here is trained here. The GRU is always trained here, with
             the same data and budget.
         checkpoint_dir: if given, the networks trained here are saved there
-            (``<model>/lstm.msgpack``, ``<model>/gru.msgpack``).
+            (``<model>/lstm.msgpack``, ``<model>/streaming_lstm.msgpack``, ``<model>/gru.msgpack``).
     """
     c = config or ControllersStudyConfig()
     datasets, lstms = dict(datasets or {}), dict(lstms or {})

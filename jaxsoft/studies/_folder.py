@@ -8,7 +8,14 @@ import os
 from .._errors import ConfigError
 from .._io import atomic_write_text
 
-__all__ = ["check_folder_config", "write_folder_config"]
+__all__ = ["check_folder_config", "write_folder_config", "differences"]
+
+
+def differences(old: dict, new: dict, fields=None) -> str:
+    """The ``fields`` (default every key of ``new``) where ``old`` and ``new`` differ, as
+    ``"name: OLD there, NEW now; ..."``; empty when they agree."""
+    keys = list(new) if fields is None else list(fields)
+    return "; ".join(f"{k}: {old.get(k)!r} there, {new.get(k)!r} now" for k in keys if old.get(k) != new.get(k))
 
 
 def check_folder_config(out: str, config: dict, study: str) -> bool:
@@ -25,11 +32,9 @@ def check_folder_config(out: str, config: dict, study: str) -> bool:
         return False
     with open(path) as fh:
         old = json.load(fh)
-    diff = {k: (old.get(k), v) for k, v in config.items() if old.get(k) != v}
+    diff = differences(old, config)
     if diff:
-        raise ConfigError(f"{out} holds {study} run of another configuration ("
-                          + "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
-                          + "); give another --out")
+        raise ConfigError(f"{out} holds {study} run of another configuration ({diff}); give another --out")
     return True
 
 

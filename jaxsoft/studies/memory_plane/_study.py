@@ -16,7 +16,7 @@ import numpy as np
 
 from ..._errors import ConfigError
 from ..._io import atomic_write_text
-from .._folder import check_folder_config, write_folder_config
+from .._folder import check_folder_config, differences, write_folder_config
 from ._config import MemoryPlaneConfig
 
 __all__ = ["run_memory_plane", "cell_robots", "setup"]
@@ -94,11 +94,9 @@ def _take_networks(config: MemoryPlaneConfig, out: str, source: str, log) -> Non
                           "are needed; its networks are written before any cell)")
     with open(theirs_path) as fh:
         theirs = json.load(fh)
-    ours = config.to_dict()
-    diff = {k: (theirs.get(k), ours[k]) for k in NETWORK_FIELDS if theirs.get(k) != ours[k]}
+    diff = differences(theirs, config.to_dict(), NETWORK_FIELDS)
     if diff:
-        raise ConfigError(f"networks_from {source}: its networks were made under another configuration ("
-                          + "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items()) + ")")
+        raise ConfigError(f"networks_from {source}: its networks were made under another configuration ({diff})")
     with open(cells_path) as fh:
         doc = json.load(fh)
     missing = [e["checkpoint"] for e in doc["cells"] if not os.path.isfile(os.path.join(source, e["checkpoint"]))]
